@@ -1,0 +1,38 @@
+# Entry points: `make run` (default scenario through the node graph) and `make test`.
+# The first use creates .venv from the pinned lock file; later uses reuse it.
+PYTHON ?= python3
+VENV := .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.installed-stamp
+PACKAGES := src/arm_sim src/wall_sensor src/hybrid_leader src/hybrid_follower
+SCENARIO ?= circle_step
+MODE ?=
+ARGS ?=
+
+# Keep ROS 2 traffic on this host; every recipe gets its own domain unless the caller set one.
+export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
+export MPLBACKEND ?= Agg
+
+.PHONY: venv run test lint report clean-venv
+
+venv: $(STAMP)
+
+$(STAMP): requirements.lock requirements.txt $(addsuffix /setup.py,$(PACKAGES))
+	test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip setuptools wheel
+	$(PY) -m pip install --quiet -r requirements.lock
+	$(PY) -m pip install --quiet --no-deps $(addprefix -e ,$(PACKAGES))
+	$(PY) -c "import rclpy, pinocchio, rosbags, numpy; print('venv ready: pinocchio', pinocchio.__version__)"
+	touch $(STAMP)
+
+run: $(STAMP)
+	$(PY) scripts/run_all.py --scenario $(SCENARIO) $(if $(MODE),--mode $(MODE)) $(ARGS)
+
+test: $(STAMP)
+	$(PY) -m pytest -q test
+
+lint: $(STAMP)
+	$(VENV)/bin/ruff check src scripts test
+
+clean-venv:
+	rm -rf $(VENV)

@@ -1,0 +1,1 @@
+"""Simulated world of the hybrid force/motion project: the thesis's arm, contact physics, the plant."""

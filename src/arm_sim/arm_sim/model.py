@@ -1,0 +1,137 @@
+"""The thesis's 6-DOF arm (Appendix A) as a pinocchio model built from its DH table.
+
+Frames: pinocchio joint i sits at DH frame i-1 and turns about its z-axis; the placement from
+joint i to joint i+1 is the constant part of DH row i, Rz(offset_i) Tz(d_i) Tx(a_i) Rx(alpha_i);
+the flange (end-effector, wrist-sensor) frame is DH frame 6. Row 0 is the fixed base transform.
+
+Centre of mass of link i (DESIGN section 5): on the line from O_{i-1} (joint i's origin) toward
+O_i at distance lc_i, continued past O_i if lc_i is longer; where O_{i-1} = O_i (link 5) the
+direction toward O_{i+1} (evaluated at q_{i+1} = 0) is used.
+
+One :class:`ArmModel` is shared; every user (plant, controller, sensor) owns its own
+``pinocchio.Data`` from :meth:`ArmModel.new_data`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from arm_sim.robot_config import N_JOINTS, DHRow, RobotConfig
+
+LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+FLANGE_FRAME = 'flange'
+
+
+def _row_se3(row: DHRow) -> pin.SE3:
+    """Constant part of a DH row (the joint angle excluded)."""
+    ct, st = np.cos(row.theta_offset), np.sin(row.theta_offset)
+    ca, sa = np.cos(row.alpha), np.sin(row.alpha)
+    rot = np.array([[ct, -st * ca, st * sa], [st, ct * ca, -ct * sa], [0.0, sa, ca]])
+    return pin.SE3(rot, np.array([row.a * ct, row.a * st, row.d]))
+
+
+def com_offsets(config: RobotConfig) -> list[np.ndarray]:
+    """COM of each link in its joint frame, by the convention stated in the module docstring."""
+    placements = [_row_se3(r) for r in config.joint_rows]
+    out = []
+    for i, link in enumerate(config.links):
+        toward = placements[i].translation.copy()
+        if np.linalg.norm(toward) < 1e-12 and i + 1 < N_JOINTS:
+            toward = placements[i].act(placements[i + 1].translation)
+        norm = np.linalg.norm(toward)
+        out.append(np.zeros(3) if norm < 1e-12 else link.com_distance * toward / norm)
+    return out
+
+
+@dataclass
+class ArmTerms:
+    """All model terms of one state (q, q̇), world frame, geometric Jacobian rows [v; ω]."""
+
+    position: np.ndarray  # flange origin p (3)
+    rotation: np.ndarray  # flange orientation R (3x3)
+    jacobian: np.ndarray  # J (6x6), LOCAL_WORLD_ALIGNED
+    jdot_qdot: np.ndarray  # J̇ q̇ (6), classical acceleration of the flange at q̈ = 0
+    mass_matrix: np.ndarray  # M (6x6), symmetric
+    nonlinear: np.ndarray  # C(q, q̇) q̇ + g(q)
+    gravity: np.ndarray  # g(q)
+
+    @property
+    def coriolis(self) -> np.ndarray:
+        """C(q, q̇) q̇."""
+        return self.nonlinear - self.gravity
+
+
+class ArmModel:
+    """Pinocchio model of the arm plus the few queries the controllers and plant need."""
+
+    def __init__(self, config: RobotConfig, name: str = 'hybrid_arm') -> None:
+        self.config = config
+        model = pin.Model()
+        model.name = name
+        base = _row_se3(config.base_row)
+        placements = [_row_se3(r) for r in config.joint_rows]
+        coms = com_offsets(config)
+        parent, parent_frame = 0, 0
+        for i in range(N_JOINTS):
+            joint_placement = base if i == 0 else placements[i - 1]
+            jid = model.addJoint(parent, pin.JointModelRZ(), joint_placement, f'joint_{i + 1}')
+            link = config.links[i]
+            model.appendBodyToJoint(jid, pin.Inertia(link.mass, coms[i], np.diag(link.inertia_diagonal)), pin.SE3.Identity())
+            joint_frame = model.addJointFrame(jid, parent_frame)
+            parent_frame = model.addBodyFrame(f'link_{i + 1}', jid, pin.SE3.Identity(), joint_frame)
+            parent = jid
+        self.flange_frame_id = model.addFrame(
+            pin.Frame(FLANGE_FRAME, parent, parent_frame, placements[-1], pin.FrameType.OP_FRAME))
+        model.gravity = pin.Motion(np.asarray(config.gravity, dtype=float), np.zeros(3))
+        model.effortLimit = (np.full(N_JOINTS, np.inf) if config.torque_limits is None
+                             else np.asarray(config.torque_limits, dtype=float))
+        self.model = model
+        self.joint_names = [f'joint_{i + 1}' for i in range(N_JOINTS)]
+        self._zero = np.zeros(N_JOINTS)
+
+    def new_data(self) -> pin.Data:
+        return self.model.createData()
+
+    # --- kinematics --------------------------------------------------------------------------
+    def flange_pose(self, data: pin.Data, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(R, p) of the flange in the world frame."""
+        pin.forwardKinematics(self.model, data, q)
+        oMf = pin.updateFramePlacement(self.model, data, self.flange_frame_id)
+        return oMf.rotation.copy(), oMf.translation.copy()
+
+    def jacobian(self, data: pin.Data, q: np.ndarray) -> np.ndarray:
+        """Geometric Jacobian J(q) of the flange, world frame, rows [v; ω]."""
+        return pin.computeFrameJacobian(self.model, data, q, self.flange_frame_id, LWA).copy()
+
+    def flange_point_state(self, data: pin.Data, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Flange origin position and linear velocity (world)."""
+        pin.forwardKinematics(self.model, data, q, qd)
+        oMf = pin.updateFramePlacement(self.model, data, self.flange_frame_id)
+        v = pin.getFrameVelocity(self.model, data, self.flange_frame_id, LWA)
+        return oMf.translation.copy(), v.linear.copy()
+
+    # --- dynamics ----------------------------------------------------------------------------
+    def terms(self, data: pin.Data, q: np.ndarray, qd: np.ndarray) -> ArmTerms:
+        """Everything a task-space controller needs, from one ``computeAllTerms`` pass."""
+        model, fid = self.model, self.flange_frame_id
+        pin.computeAllTerms(model, data, q, qd)
+        oMf = pin.updateFramePlacement(model, data, fid)
+        jac = pin.getFrameJacobian(model, data, fid, LWA).copy()
+        mass = data.M.copy()
+        mass = np.triu(mass) + np.triu(mass, 1).T
+        # Classical (not spatial) flange acceleration with q̈ = 0 gives J̇ q̇.
+        pin.forwardKinematics(model, data, q, qd, self._zero)
+        acc = pin.getFrameClassicalAcceleration(model, data, fid, LWA)
+        return ArmTerms(oMf.translation.copy(), oMf.rotation.copy(), jac,
+                        np.concatenate([acc.linear, acc.angular]), mass, data.nle.copy(), data.g.copy())
+
+    def forward_dynamics(self, data: pin.Data, q: np.ndarray, qd: np.ndarray, tau: np.ndarray) -> np.ndarray:
+        """q̈ = M^-1 (τ - C q̇ - g) (articulated-body algorithm)."""
+        return pin.aba(self.model, data, q, qd, tau).copy()
+
+    def inverse_dynamics(self, data: pin.Data, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
+        """τ = M q̈ + C q̇ + g (recursive Newton-Euler)."""
+        return pin.rnea(self.model, data, q, qd, qdd).copy()

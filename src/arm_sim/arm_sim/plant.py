@@ -1,0 +1,101 @@
+"""The simulated arm: RK4 integration of M q̈ + C q̇ + g + J^T F = τ (2.3).
+
+The control torque is held constant over one control period (zero-order hold) and the period
+is split into ``substeps`` RK4 steps; the wall contact is evaluated at every RK4 stage.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from arm_sim.config import ConfigError, as_int, as_mapping, check_keys, choice
+from arm_sim.contact import Wall
+from arm_sim.model import ArmModel
+from arm_sim.robot_config import N_JOINTS
+
+INTEGRATORS = ('rk4',)
+
+
+class PlantDivergedError(ArithmeticError):
+    """The simulated state became non-finite (an unstable closed loop or a bad torque)."""
+
+
+@dataclass(frozen=True)
+class PlantConfig:
+    substeps: int = 2
+    integrator: str = 'rk4'
+
+    def __post_init__(self) -> None:
+        if self.substeps < 1:
+            raise ConfigError(f'plant.substeps: expected an integer >= 1, got {self.substeps}')
+        if self.integrator not in INTEGRATORS:
+            raise ConfigError(f'plant.integrator: expected one of {list(INTEGRATORS)}, got {self.integrator!r}')
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any], key: str = 'plant') -> PlantConfig:
+        data = as_mapping(data, key)
+        check_keys(data, key, set(), {'substeps', 'integrator'})
+        return cls(as_int(data.get('substeps', 2), f'{key}.substeps', 1),
+                   choice(data.get('integrator', 'rk4'), f'{key}.integrator', INTEGRATORS))
+
+
+class ArmPlant:
+    """One simulated arm (optionally touching a wall), advanced one control period at a time."""
+
+    def __init__(self, model: ArmModel, q0: np.ndarray, qd0: np.ndarray | None = None,
+                 wall: Wall | None = None, config: PlantConfig = PlantConfig()) -> None:
+        self.arm = model
+        self.data = model.new_data()
+        self.wall = wall
+        self.config = config
+        self.q = np.array(q0, dtype=float)
+        self.qd = np.zeros(N_JOINTS) if qd0 is None else np.array(qd0, dtype=float)
+        if self.q.shape != (N_JOINTS,) or self.qd.shape != (N_JOINTS,):
+            raise ValueError(f'plant: q0 and qd0 must have {N_JOINTS} entries')
+        # Torque held before the first command: the gravity/Coriolis hold (q̈ = 0 at start).
+        self.tau = model.inverse_dynamics(self.data, self.q, self.qd, np.zeros(N_JOINTS))
+
+    def contact_wrench(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        """F applied by the flange to the wall (world), zero without a wall or out of range."""
+        if self.wall is None:
+            return np.zeros(6)
+        p, v = self.arm.flange_point_state(self.data, q, qd)
+        if not self.wall.in_range(p):
+            return np.zeros(6)
+        return self.wall.wrench(p, v)
+
+    def acceleration(self, q: np.ndarray, qd: np.ndarray, tau: np.ndarray) -> np.ndarray:
+        """q̈ from (2.3) with the contact wrench of this state."""
+        wrench = self.contact_wrench(q, qd)
+        if wrench.any():
+            jac = self.arm.jacobian(self.data, q)
+            tau = tau - jac.T @ wrench
+        return self.arm.forward_dynamics(self.data, q, qd, tau)
+
+    def measured_acceleration(self) -> np.ndarray:
+        """q̈ at the current state under the torque being applied (what an accelerometer reads)."""
+        return self.acceleration(self.q, self.qd, self.tau)
+
+    def step(self, tau: np.ndarray, period: float) -> None:
+        """Advance by ``period`` with ``tau`` held (RK4, ``substeps`` sub-steps)."""
+        tau = np.asarray(tau, dtype=float)
+        self.tau = tau
+        h = period / self.config.substeps
+        q, qd = self.q, self.qd
+        f = self.acceleration
+        for _ in range(self.config.substeps):
+            a1 = f(q, qd, tau)
+            q2, v2 = q + 0.5 * h * qd, qd + 0.5 * h * a1
+            a2 = f(q2, v2, tau)
+            q3, v3 = q + 0.5 * h * v2, qd + 0.5 * h * a2
+            a3 = f(q3, v3, tau)
+            q4, v4 = q + h * v3, qd + h * a3
+            a4 = f(q4, v4, tau)
+            q = q + (h / 6.0) * (qd + 2.0 * v2 + 2.0 * v3 + v4)
+            qd = qd + (h / 6.0) * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
+        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(qd))):
+            raise PlantDivergedError('plant state became non-finite')
+        self.q, self.qd = q, qd

@@ -1,0 +1,115 @@
+"""The complete 100 Hz loop in one process, no ROS: the reference the node graph must reproduce.
+
+One control step k (t_k = k T):
+  1. measure: leader q_l, q̇_l and q̈_l (the acceleration under the torque being applied),
+     follower q, q̇ and the wrist sensor's wrench (sensor frame);
+  2. leader controller: τ_l from its state and X_d(t_k);
+  3. follower controller: τ from the leader's measured motion, its own state, the wrench, F_d(t_k);
+  4. both plants integrate [t_k, t_k + T] with the torques held.
+The graph nodes run exactly these functions in the same order (lockstep), which is what makes
+the two bit-comparable.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from arm_sim.contact import Wall
+from arm_sim.euler import euler_zyx, rotation_zyx
+from arm_sim.ik import solve_ik
+from arm_sim.model import ArmModel
+from arm_sim.plant import ArmPlant
+from arm_sim.task_space import damped_solve, task_state
+from hybrid_follower.hybrid import HybridController, LeaderObserver
+from hybrid_follower.scenario import Scenario
+from hybrid_leader.tracking import TrackingController
+from wall_sensor.sensor import ForceTorqueSensor
+
+TIMESERIES_COLUMNS: tuple[str, ...] = (
+    ('t',)
+    + tuple(f'q{i}' for i in range(1, 7)) + tuple(f'qd{i}' for i in range(1, 7))
+    + tuple(f'tau{i}' for i in range(1, 7))
+    + ('x', 'y', 'z', 'phi', 'theta', 'psi')
+    + tuple(f'ql{i}' for i in range(1, 7)) + tuple(f'qdl{i}' for i in range(1, 7))
+    + tuple(f'qddl{i}' for i in range(1, 7))
+    + ('xl', 'yl', 'zl', 'phil', 'thetal', 'psil')
+    + ('fx', 'fy', 'fz', 'mx', 'my', 'mz')
+    + ('fdx', 'fdy', 'fdz', 'mdx', 'mdy', 'mdz')
+)
+
+
+def saturate(torque: np.ndarray, limits: np.ndarray | None) -> tuple[np.ndarray, bool]:
+    """Clip to ±limits; report whether any joint was clipped."""
+    if limits is None:
+        return torque, False
+    clipped = np.clip(torque, -limits, limits)
+    return clipped, bool(np.any(clipped != torque))
+
+
+@dataclass
+class InitialStates:
+    leader_q: np.ndarray
+    leader_qd: np.ndarray
+    follower_q: np.ndarray
+
+
+def initial_states(model: ArmModel, scenario: Scenario) -> InitialStates:
+    """IK for X(0) (follower) and the leader's start (on its trajectory, or at X(0))."""
+    follower_q = solve_ik(model, scenario.initial_pose, scenario.initial_guess)
+    leader = scenario.leader
+    if not leader.start_on_trajectory:
+        return InitialStates(follower_q.copy(), np.zeros(6), follower_q)
+    pose, vel, _ = leader.trajectory.sample(0.0)
+    # The trajectory is given in the follower's world; map it into the leader's base.
+    rot, trans = leader.transform.rotation, leader.transform.translation
+    base_pose = np.concatenate([rot.T @ (pose[:3] - trans), euler_zyx(rot.T @ rotation_zyx(pose[3:]))])
+    q = solve_ik(model, base_pose, leader.initial_guess)
+    data = model.new_data()
+    state = task_state(model.terms(data, q, np.zeros(6)), np.zeros(6))
+    base_vel = np.concatenate([rot.T @ vel[:3], vel[3:]]) if leader.transform.is_identity else np.zeros(6)
+    qd = damped_solve(state.analytical_jacobian, base_vel, 0.0)
+    return InitialStates(q, qd, follower_q)
+
+
+class HeadlessSimulation:
+    """Leader plant + leader controller, follower plant + wall + sensor + hybrid controller."""
+
+    def __init__(self, scenario: Scenario) -> None:
+        self.scenario = scenario
+        self.model = ArmModel(scenario.robot)
+        init = initial_states(self.model, scenario)
+        wall = Wall(scenario.wall)
+        self.leader_plant = ArmPlant(self.model, init.leader_q, init.leader_qd, None, scenario.plant)
+        self.follower_plant = ArmPlant(self.model, init.follower_q, None, wall, scenario.plant)
+        self.leader_controller = TrackingController(self.model, scenario.leader.trajectory, scenario.leader.gains)
+        self.sensor = ForceTorqueSensor(self.model, wall, scenario.sensor, scenario.control_period)
+        self.observer = LeaderObserver(self.model, scenario.leader.transform, scenario.follower.control.min_cos_theta)
+        self.controller = HybridController(self.model, scenario.follower.control)
+        self.limits = scenario.robot.torque_limits
+        self.saturated_steps = 0
+
+    def run(self, steps: int | None = None) -> np.ndarray:
+        """Simulate and return the time series (rows = control steps, columns = TIMESERIES_COLUMNS)."""
+        sc = self.scenario
+        n = sc.steps if steps is None else steps
+        period = sc.control_period
+        out = np.empty((n, len(TIMESERIES_COLUMNS)))
+        lp, fp = self.leader_plant, self.follower_plant
+        for k in range(n):
+            t = k * period
+            ql, qdl, qddl = lp.q.copy(), lp.qd.copy(), lp.measured_acceleration()
+            q, qd = fp.q.copy(), fp.qd.copy()
+            wrench_sensor = self.sensor.measure(q, qd)
+            tau_l, _ = saturate(self.leader_controller.compute(t, ql, qdl), self.limits)
+            leader = self.observer.motion(ql, qdl, qddl)
+            f_d = sc.follower.force_reference.wrench(t)
+            result = self.controller.compute(q, qd, leader, wrench_sensor, f_d, wrench_frame='sensor')
+            tau, clipped = saturate(result.torque, self.limits)
+            self.saturated_steps += clipped
+            out[k] = np.concatenate([[t], q, qd, tau, result.pose, ql, qdl, qddl, leader.pose,
+                                     result.force, f_d])
+            lp.step(tau_l, period)
+            fp.step(tau, period)
+        return out

@@ -1,0 +1,52 @@
+"""The leader's own tracking controller: task-space computed torque on X_d(t).
+
+τ_l = C q̇ + g + M J_a^-1 (Ẍ_d + K_d Ẋ_e + K_p X_e - J̇_a q̇)   (the thesis's 4.29 with S_p = I)
+
+The leader knows nothing of the followers (thesis 2.2.1); its gains are its own.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from arm_sim.config import as_mapping, as_positive, as_vector, check_keys
+from arm_sim.model import ArmModel
+from arm_sim.task_space import inverse_dynamics_torque, pose_error, task_state
+from hybrid_leader.trajectory import Trajectory
+
+
+@dataclass(frozen=True)
+class TrackingGains:
+    K_p: np.ndarray
+    K_d: np.ndarray
+    jacobian_damping: float = 1e-6
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any], key: str = 'leader.gains') -> TrackingGains:
+        data = as_mapping(data, key)
+        check_keys(data, key, {'K_p', 'K_d'}, {'jacobian_damping'})
+        return cls(as_vector(data['K_p'], f'{key}.K_p', 6, positive=True),
+                   as_vector(data['K_d'], f'{key}.K_d', 6, positive=True),
+                   as_positive(data.get('jacobian_damping', 1e-6), f'{key}.jacobian_damping', allow_zero=True))
+
+
+class TrackingController:
+    """Computes the leader's joint torque from its measured state and the time."""
+
+    def __init__(self, model: ArmModel, trajectory: Trajectory, gains: TrackingGains) -> None:
+        self.model = model
+        self.data = model.new_data()
+        self.trajectory = trajectory
+        self.gains = gains
+        self._euler: np.ndarray | None = None
+
+    def compute(self, t: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        terms = self.model.terms(self.data, q, qd)
+        state = task_state(terms, qd, self._euler)
+        self._euler = state.pose[3:]
+        x_d, xd_d, xdd_d = self.trajectory.sample(t)
+        u = xdd_d + self.gains.K_d * (xd_d - state.velocity) + self.gains.K_p * pose_error(x_d, state.pose)
+        return inverse_dynamics_torque(terms, state, u, self.gains.jacobian_damping)

@@ -1,0 +1,77 @@
+"""Desired task-space trajectories X_d(t) of the leader (thesis 5.2 and 5.6-5.8)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, Protocol
+
+import numpy as np
+
+from arm_sim.config import ConfigError, as_float, as_mapping, as_vector, check_keys, choice
+
+TRAJECTORY_TYPES = ('constant', 'circle')
+_AXES = {'x': 0, 'y': 1, 'z': 2}
+
+
+class Trajectory(Protocol):
+    def sample(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(X_d, Ẋ_d, Ẍ_d) at time t."""
+
+
+@dataclass(frozen=True)
+class ConstantPose:
+    """A constant reference, e.g. X_l = [0, 0.8, 1, 0, 0, -π] (5.2)."""
+
+    pose: np.ndarray
+
+    def sample(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        return np.array(self.pose), np.zeros(6), np.zeros(6)
+
+
+@dataclass(frozen=True)
+class Circle:
+    """A circle in the plane of two world axes at constant orientation (5.6-5.8).
+
+    X = centre + r [cos(ωt + φ0) e_a + sin(ωt + φ0) e_b], Θ = orientation.
+    """
+
+    center: np.ndarray
+    radius: float
+    angular_velocity: float
+    orientation: np.ndarray
+    axes: tuple[int, int] = (0, 2)
+    phase: float = 0.0
+
+    def sample(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        a, b = self.axes
+        arg = self.angular_velocity * t + self.phase
+        c, s = math.cos(arg), math.sin(arg)
+        r, w = self.radius, self.angular_velocity
+        pose, vel, acc = np.zeros(6), np.zeros(6), np.zeros(6)
+        pose[:3] = self.center
+        pose[3:] = self.orientation
+        pose[a] += r * c
+        pose[b] += r * s
+        vel[a], vel[b] = -r * w * s, r * w * c
+        acc[a], acc[b] = -r * w * w * c, -r * w * w * s
+        return pose, vel, acc
+
+
+def trajectory_from_dict(data: dict[str, Any], key: str) -> ConstantPose | Circle:
+    data = as_mapping(data, key)
+    kind = choice(data.get('type'), f'{key}.type', TRAJECTORY_TYPES)
+    if kind == 'constant':
+        check_keys(data, key, {'type', 'pose'})
+        return ConstantPose(as_vector(data['pose'], f'{key}.pose', 6))
+    check_keys(data, key, {'type', 'center', 'radius', 'angular_velocity', 'orientation'}, {'plane', 'phase'})
+    plane = data.get('plane', 'xz')
+    if not isinstance(plane, str) or len(plane) != 2 or plane[0] == plane[1] or any(c not in _AXES for c in plane):
+        raise ConfigError(f"{key}.plane: expected two distinct axes of 'xyz' such as 'xz', got {plane!r}")
+    radius = as_float(data['radius'], f'{key}.radius')
+    if radius <= 0:
+        raise ConfigError(f'{key}.radius: expected a positive number, got {radius}')
+    return Circle(as_vector(data['center'], f'{key}.center', 3), radius,
+                  as_float(data['angular_velocity'], f'{key}.angular_velocity'),
+                  as_vector(data['orientation'], f'{key}.orientation', 3),
+                  (_AXES[plane[0]], _AXES[plane[1]]), as_float(data.get('phase', 0.0), f'{key}.phase'))

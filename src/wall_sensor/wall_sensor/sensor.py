@@ -1,0 +1,82 @@
+"""A wrist force/torque sensor on the follower's flange, as a real one reports.
+
+The contact model gives F, the wrench the flange applies to the wall (world frame, about the
+flange origin). A real sensor measures the wrench the environment exerts *on the sensor*,
+expressed in the sensor frame (= the flange frame here): w_s = -[R^T f; R^T m]. The controller
+converts back with :func:`sensor_to_world` (F = -[R f_s; R m_s]).
+
+Options (all off by default, for thesis reproduction): Gaussian noise σ per axis, a constant bias
+and a first-order low-pass filter with cut-off f_c (discretised exactly for the sample period).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from arm_sim.config import ConfigError, as_int, as_mapping, as_positive, as_vector, check_keys
+from arm_sim.contact import Wall
+from arm_sim.model import ArmModel
+
+
+@dataclass(frozen=True)
+class SensorConfig:
+    frame_id: str = 'follower_ft_sensor'
+    noise_std: np.ndarray = field(default_factory=lambda: np.zeros(6))  # [N, N, N, N m, N m, N m]
+    bias: np.ndarray = field(default_factory=lambda: np.zeros(6))
+    cutoff_hz: float = 0.0  # 0: no filter
+    seed: int = 0
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any], key: str = 'sensor') -> SensorConfig:
+        data = as_mapping(data, key)
+        check_keys(data, key, set(), {'frame_id', 'noise_std', 'bias', 'cutoff_hz', 'seed'})
+        frame_id = data.get('frame_id', 'follower_ft_sensor')
+        if not isinstance(frame_id, str) or not frame_id:
+            raise ConfigError(f'{key}.frame_id: expected a non-empty string, got {frame_id!r}')
+        return cls(frame_id,
+                   as_vector(data.get('noise_std', [0.0] * 6), f'{key}.noise_std', 6, positive=True, allow_zero=True),
+                   as_vector(data.get('bias', [0.0] * 6), f'{key}.bias', 6),
+                   as_positive(data.get('cutoff_hz', 0.0), f'{key}.cutoff_hz', allow_zero=True),
+                   as_int(data.get('seed', 0), f'{key}.seed', 0))
+
+
+def world_to_sensor(wrench_world: np.ndarray, rotation: np.ndarray) -> np.ndarray:
+    """Applied-to-environment wrench (world) -> wrench on the sensor in the sensor frame."""
+    return -np.concatenate([rotation.T @ wrench_world[:3], rotation.T @ wrench_world[3:]])
+
+
+def sensor_to_world(wrench_sensor: np.ndarray, rotation: np.ndarray) -> np.ndarray:
+    """Inverse of :func:`world_to_sensor`: the thesis's F in the world frame."""
+    return -np.concatenate([rotation @ wrench_sensor[:3], rotation @ wrench_sensor[3:]])
+
+
+class ForceTorqueSensor:
+    """Samples the follower's contact wrench at the flange, in the sensor frame."""
+
+    def __init__(self, model: ArmModel, wall: Wall, config: SensorConfig = SensorConfig(),
+                 sample_period: float = 0.01) -> None:
+        self.model = model
+        self.data = model.new_data()
+        self.wall = wall
+        self.config = config
+        self._rng = np.random.default_rng(config.seed)
+        self._alpha = 1.0 if config.cutoff_hz <= 0 else 1.0 - math.exp(-2 * math.pi * config.cutoff_hz * sample_period)
+        self._filtered: np.ndarray | None = None
+
+    def measure(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        """The 6-vector [force; torque] the sensor reports for this state."""
+        p, v = self.model.flange_point_state(self.data, q, qd)
+        rotation = self.data.oMf[self.model.flange_frame_id].rotation
+        wrench = world_to_sensor(self.wall.wrench(p, v), rotation)
+        c = self.config
+        if c.noise_std.any():
+            wrench = wrench + self._rng.normal(0.0, 1.0, 6) * c.noise_std
+        wrench = wrench + c.bias
+        if self._alpha < 1.0:
+            self._filtered = wrench if self._filtered is None else self._filtered + self._alpha * (wrench - self._filtered)
+            wrench = self._filtered.copy()
+        return wrench
