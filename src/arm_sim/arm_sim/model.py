@@ -25,7 +25,7 @@ LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 FLANGE_FRAME = 'flange'
 
 
-def _row_se3(row: DHRow) -> pin.SE3:
+def row_placement(row: DHRow) -> pin.SE3:
     """Constant part of a DH row (the joint angle excluded)."""
     ct, st = np.cos(row.theta_offset), np.sin(row.theta_offset)
     ca, sa = np.cos(row.alpha), np.sin(row.alpha)
@@ -35,7 +35,7 @@ def _row_se3(row: DHRow) -> pin.SE3:
 
 def com_offsets(config: RobotConfig) -> list[np.ndarray]:
     """COM of each link in its joint frame, by the convention stated in the module docstring."""
-    placements = [_row_se3(r) for r in config.joint_rows]
+    placements = [row_placement(r) for r in config.joint_rows]
     out = []
     for i, link in enumerate(config.links):
         toward = placements[i].translation.copy()
@@ -71,15 +71,16 @@ class ArmModel:
         self.config = config
         model = pin.Model()
         model.name = name
-        base = _row_se3(config.base_row)
-        placements = [_row_se3(r) for r in config.joint_rows]
+        base = row_placement(config.base_row)
+        placements = [row_placement(r) for r in config.joint_rows]
         coms = com_offsets(config)
         parent, parent_frame = 0, 0
         for i in range(N_JOINTS):
             joint_placement = base if i == 0 else placements[i - 1]
             jid = model.addJoint(parent, pin.JointModelRZ(), joint_placement, f'joint_{i + 1}')
             link = config.links[i]
-            model.appendBodyToJoint(jid, pin.Inertia(link.mass, coms[i], np.diag(link.inertia_diagonal)), pin.SE3.Identity())
+            inertia = pin.Inertia(link.mass, coms[i], np.diag(link.inertia_diagonal))
+            model.appendBodyToJoint(jid, inertia, pin.SE3.Identity())
             joint_frame = model.addJointFrame(jid, parent_frame)
             parent_frame = model.addBodyFrame(f'link_{i + 1}', jid, pin.SE3.Identity(), joint_frame)
             parent = jid

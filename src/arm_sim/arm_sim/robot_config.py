@@ -113,6 +113,6 @@ def dh_forward_kinematics(config: RobotConfig, q: np.ndarray) -> list[np.ndarray
     """
     b = config.base_row
     frames = [dh_transform(b.theta_offset, b.d, b.a, b.alpha)]
-    for row, qi in zip(config.joint_rows, q):
+    for row, qi in zip(config.joint_rows, q, strict=True):
         frames.append(frames[-1] @ dh_transform(row.theta_offset + qi, row.d, row.a, row.alpha))
     return frames

@@ -7,7 +7,6 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-
 from arm_sim.config import ConfigError, as_float, as_mapping, check_keys, choice
 
 TERM_TYPES = ('constant', 'step', 'ramp', 'sine')
@@ -75,7 +74,8 @@ class ForceProfile:
             if kind == 'constant':
                 terms.append(ForceTerm(kind, as_float(term['value'], f'{tk}.value')))
             elif kind == 'step':
-                terms.append(ForceTerm(kind, as_float(term['height'], f'{tk}.height'), as_float(term['time'], f'{tk}.time')))
+                height, time = as_float(term['height'], f'{tk}.height'), as_float(term['time'], f'{tk}.time')
+                terms.append(ForceTerm(kind, height, time))
             elif kind == 'ramp':
                 terms.append(ForceTerm(kind, as_float(term['slope'], f'{tk}.slope'),
                                        as_float(term.get('start', 0.0), f'{tk}.start')))

@@ -15,17 +15,17 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-
 from arm_sim.contact import Wall
 from arm_sim.euler import euler_zyx, rotation_zyx
 from arm_sim.ik import solve_ik
 from arm_sim.model import ArmModel
 from arm_sim.plant import ArmPlant
 from arm_sim.task_space import damped_solve, task_state
-from hybrid_follower.hybrid import HybridController, LeaderObserver
-from hybrid_follower.scenario import Scenario
 from hybrid_leader.tracking import TrackingController
 from wall_sensor.sensor import ForceTorqueSensor
+
+from hybrid_follower.hybrid import HybridController, LeaderObserver
+from hybrid_follower.scenario import Scenario
 
 TIMESERIES_COLUMNS: tuple[str, ...] = (
     ('t',)

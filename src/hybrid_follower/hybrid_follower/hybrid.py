@@ -19,7 +19,6 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-
 from arm_sim.config import ConfigError, as_mapping, as_positive, as_vector, check_keys, choice
 from arm_sim.model import ArmModel
 from arm_sim.task_space import (

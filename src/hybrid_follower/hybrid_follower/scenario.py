@@ -13,7 +13,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-
 from arm_sim.config import (
     ConfigError,
     as_mapping,
@@ -28,11 +27,12 @@ from arm_sim.euler import rotation_zyx
 from arm_sim.plant import PlantConfig
 from arm_sim.robot_config import RobotConfig
 from arm_sim.task_space import RigidTransform
-from hybrid_follower.force_reference import ForceProfile
-from hybrid_follower.hybrid import HybridConfig
 from hybrid_leader.tracking import TrackingGains
 from hybrid_leader.trajectory import Circle, ConstantPose, trajectory_from_dict
 from wall_sensor.sensor import SensorConfig
+
+from hybrid_follower.force_reference import ForceProfile
+from hybrid_follower.hybrid import HybridConfig
 
 CONFIG_DIR = Path(__file__).resolve().parents[3] / 'config'
 SCENARIO_DIR = CONFIG_DIR / 'scenarios'
@@ -131,7 +131,8 @@ def resolve_scenario_path(name_or_path: str | Path) -> Path:
         return path
     candidate = SCENARIO_DIR / f'{name_or_path}.yaml'
     if not candidate.is_file():
-        raise ConfigError(f"unknown scenario {str(name_or_path)!r}: choose one of {scenario_names()} or give a file path")
+        raise ConfigError(f'unknown scenario {str(name_or_path)!r}: choose one of {scenario_names()} '
+                          'or give a file path')
     return candidate
 
 

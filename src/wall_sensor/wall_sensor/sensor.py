@@ -16,7 +16,6 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-
 from arm_sim.config import ConfigError, as_int, as_mapping, as_positive, as_vector, check_keys
 from arm_sim.contact import Wall
 from arm_sim.model import ArmModel
@@ -77,6 +76,7 @@ class ForceTorqueSensor:
             wrench = wrench + self._rng.normal(0.0, 1.0, 6) * c.noise_std
         wrench = wrench + c.bias
         if self._alpha < 1.0:
-            self._filtered = wrench if self._filtered is None else self._filtered + self._alpha * (wrench - self._filtered)
+            prev = wrench if self._filtered is None else self._filtered
+            self._filtered = prev + self._alpha * (wrench - prev)
             wrench = self._filtered.copy()
         return wrench

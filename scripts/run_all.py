@@ -1,0 +1,121 @@
+#!/usr/bin/env python3
+"""Run a scenario of the thesis's chapter 5 and analyse it.
+
+  python scripts/run_all.py --scenario circle_step --mode headless
+  python scripts/run_all.py --all --mode headless
+
+Writes metrics.json, timeseries.csv, scenario.yaml and plots/ into runs/<scenario>-<timestamp>/
+(or --out DIR). Exit status 0 only when every requested run completed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from datetime import datetime
+from pathlib import Path
+
+os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+os.environ.setdefault('MPLBACKEND', 'Agg')
+
+from arm_sim.config import ConfigError
+from arm_sim.ik import UnreachablePoseError
+from arm_sim.plant import PlantDivergedError
+from hybrid_follower.analysis import compute_metrics, write_run_outputs
+from hybrid_follower.headless import HeadlessSimulation
+from hybrid_follower.scenario import Scenario, load_scenario, scenario_names
+
+ROOT = Path(__file__).resolve().parents[1]
+MODES = ('lockstep', 'realtime', 'headless')
+
+
+def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument('--scenario', default='circle_step',
+                   help=f'scenario name ({", ".join(scenario_names())}) or path of a scenario YAML file '
+                        '(default: circle_step)')
+    p.add_argument('--mode', choices=MODES, default='lockstep',
+                   help='lockstep: node graph on sim time (deterministic); realtime: node graph on the wall '
+                        'clock at 100 Hz; headless: the same loop in-process without ROS (default: lockstep)')
+    p.add_argument('--duration', type=float, default=None, help='override the scenario duration [s]')
+    p.add_argument('--out', type=Path, default=None,
+                   help='output folder (default runs/<scenario>-<timestamp>; with --all, a parent folder)')
+    p.add_argument('--all', action='store_true', help='run every scenario of config/scenarios/ and write a summary')
+    p.add_argument('--no-plots', action='store_true', help='skip the PNG figures')
+    return p.parse_args(argv)
+
+
+def check_writable(folder: Path) -> None:
+    """Fail before the run, not in the middle of it."""
+    folder.mkdir(parents=True, exist_ok=True)
+    probe = folder / '.write_probe'
+    try:
+        probe.write_bytes(b'0' * 1024 * 1024)
+    except OSError as exc:
+        raise SystemExit(f'error: output folder {folder} is not writable ({exc.strerror})') from None
+    finally:
+        probe.unlink(missing_ok=True)
+
+
+def run_headless(scenario: Scenario, out_dir: Path, plots: bool) -> dict:
+    t0 = time.perf_counter()
+    sim = HeadlessSimulation(scenario)
+    ts = sim.run()
+    wall = time.perf_counter() - t0
+    metrics = compute_metrics(ts, scenario, mode='headless', wall_time_s=wall, saturated_steps=sim.saturated_steps)
+    write_run_outputs(ts, scenario, out_dir, metrics, plots=plots)
+    return metrics
+
+
+def run_one(name: str, mode: str, duration: float | None, out_dir: Path, plots: bool) -> dict:
+    scenario = load_scenario(name)
+    if duration is not None:
+        scenario = scenario.with_duration(duration)
+    check_writable(out_dir)
+    if mode == 'headless':
+        return run_headless(scenario, out_dir, plots)
+    from hybrid_follower.graph_runner import run_graph  # the multi-process node graph
+    return run_graph(scenario, out_dir, mode=mode, plots=plots)
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse_args(argv)
+    stamp = datetime.now().strftime('%Y%m%d-%H%M%S')
+    names = scenario_names() if args.all else [args.scenario]
+    results = {}
+    failed = []
+    for name in names:
+        label = Path(name).stem
+        if args.all:
+            out = (args.out or ROOT / 'runs' / f'all-{stamp}') / label
+        else:
+            out = args.out or ROOT / 'runs' / f'{label}-{stamp}'
+        try:
+            metrics = run_one(name, args.mode, args.duration, out, not args.no_plots)
+        except (ConfigError, UnreachablePoseError) as exc:
+            print(f'error: {exc}', file=sys.stderr)
+            failed.append(label)
+            continue
+        except PlantDivergedError as exc:
+            print(f'error: scenario {label}: simulation diverged ({exc})', file=sys.stderr)
+            failed.append(label)
+            continue
+        results[label] = metrics
+        print(f'{label}: {args.mode} run done in {metrics["wall_time_s"]:.2f} s '
+              f'(real-time factor {metrics["real_time_factor"]:.1f}); results in {out}')
+        print(json.dumps(metrics, indent=2))
+    if args.all and results:
+        parent = args.out or ROOT / 'runs' / f'all-{stamp}'
+        (parent / 'summary.json').write_text(json.dumps(results, indent=2) + '\n')
+        print(f'summary: {parent / "summary.json"}')
+    if failed:
+        print(f'failed: {", ".join(failed)}', file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,223 @@
+"""Figures of merit (DESIGN section 10), ``timeseries.csv`` and thesis-style plots of one run.
+
+Everything is computed from the time-series columns alone (joint states, poses, wrenches), so a
+headless run and a recorded bag analysed later give the same numbers from the same code.
+
+Metric definitions (t >= 5 s unless stated):
+* ``rms_position_error_m``: RMS over time of the norm of X_l - X on the position-controlled
+  translational axes (S_p); ``max_position_error_after_5s_m`` its maximum.
+* ``rms_orientation_error_rad``: same for the position-controlled Euler angles (errors wrapped).
+* ``force_error_rms_N``: RMS of F_d - F on the force-controlled axes, excluding the 1 s after
+  each step in F_d; null when no axis is force-controlled.
+* ``peak_force_N``: largest |F| (force part) over the whole run.
+* ``first_contact_time_s``: first sample with |F| > ``CONTACT_THRESHOLD_N`` (null if never);
+  ``peak_impact_force_N``: largest |F| within ``IMPACT_WINDOW_S`` after it;
+  ``contact_fraction_after_first_contact``: share of samples in contact from then on.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from arm_sim.euler import wrap_angle
+from arm_sim.model import ArmModel
+from arm_sim.task_space import task_state
+
+from hybrid_follower.headless import TIMESERIES_COLUMNS
+from hybrid_follower.scenario import Scenario
+
+CONTACT_THRESHOLD_N = 1e-3
+IMPACT_WINDOW_S = 1.0
+SETTLE_TIME_S = 5.0
+STEP_EXCLUSION_S = 1.0
+COL = {name: i for i, name in enumerate(TIMESERIES_COLUMNS)}
+
+
+def _block(ts: np.ndarray, first: str, n: int = 6) -> np.ndarray:
+    i = COL[first]
+    return ts[:, i:i + n]
+
+
+def task_errors(ts: np.ndarray) -> np.ndarray:
+    """X_l - X per row, Euler components wrapped."""
+    err = _block(ts, 'xl') - _block(ts, 'x')
+    err[:, 3:] = wrap_angle(err[:, 3:])
+    return err
+
+
+def task_velocities(model: ArmModel, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+    """Ẋ = J_a q̇ per row (for the velocity-error plots)."""
+    data = model.new_data()
+    out = np.empty_like(qd)
+    prev = None
+    for k in range(len(q)):
+        st = task_state(model.terms(data, q[k], qd[k]), qd[k], prev)
+        prev = st.pose[3:]
+        out[k] = st.velocity
+    return out
+
+
+def _rms(x: np.ndarray) -> float | None:
+    return None if x.size == 0 else float(np.sqrt(np.mean(np.sum(x * x, axis=1))))
+
+
+def compute_metrics(ts: np.ndarray, scenario: Scenario, *, mode: str, wall_time_s: float,
+                    dropped_messages: int = 0, saturated_steps: int = 0) -> dict[str, Any]:
+    t = ts[:, COL['t']]
+    control = scenario.follower.control
+    s_p, s_f = control.selection_position.astype(bool), control.effective_selection_force.astype(bool)
+    err = task_errors(ts)
+    late = t >= SETTLE_TIME_S - 1e-9
+    pos_axes = np.flatnonzero(s_p[:3])
+    rot_axes = 3 + np.flatnonzero(s_p[3:])
+    pos_err = err[late][:, pos_axes]
+    rot_err = err[late][:, rot_axes]
+    force = _block(ts, 'fx')
+    force_desired = _block(ts, 'fdx')
+    force_mag = np.linalg.norm(force[:, :3], axis=1)
+    force_rms = None
+    if s_f.any():
+        keep = late.copy()
+        for ts_step in scenario.follower.force_reference.step_times:
+            keep &= ~((t >= ts_step - 1e-9) & (t < ts_step + STEP_EXCLUSION_S - 1e-9))
+        force_rms = _rms((force_desired - force)[keep][:, np.flatnonzero(s_f)])
+    in_contact = force_mag > CONTACT_THRESHOLD_N
+    first_contact = None
+    peak_impact = None
+    contact_fraction = None
+    if in_contact.any():
+        k0 = int(np.argmax(in_contact))
+        first_contact = float(t[k0])
+        window = (t >= t[k0]) & (t <= t[k0] + IMPACT_WINDOW_S)
+        peak_impact = float(force_mag[window].max())
+        contact_fraction = float(in_contact[k0:].mean())
+    duration = round(float(t[-1] + scenario.control_period), 9) if len(t) else 0.0
+    return {
+        'scenario': scenario.name,
+        'mode': mode,
+        'controller': control.controller,
+        'duration_s': duration,
+        'wall_time_s': float(wall_time_s),
+        'real_time_factor': float(duration / wall_time_s) if wall_time_s > 0 else None,
+        'rms_position_error_m': _rms(pos_err),
+        'rms_orientation_error_rad': _rms(rot_err),
+        'max_position_error_after_5s_m': float(np.linalg.norm(pos_err, axis=1).max()) if pos_err.size else None,
+        'force_error_rms_N': force_rms,
+        'peak_force_N': float(force_mag.max()) if len(force_mag) else 0.0,
+        'first_contact_time_s': first_contact,
+        'peak_impact_force_N': peak_impact,
+        'contact_fraction_after_first_contact': contact_fraction,
+        'final_force_N': float(force_mag[-1]) if len(force_mag) else 0.0,
+        'final_desired_force_N': float(np.linalg.norm(force_desired[-1, :3])) if len(force_desired) else 0.0,
+        'dropped_messages': int(dropped_messages),
+        'saturated_steps': int(saturated_steps),
+        'finite': bool(np.all(np.isfinite(ts))),
+    }
+
+
+def write_timeseries_csv(ts: np.ndarray, path: Path) -> None:
+    with open(path, 'w', newline='') as fh:
+        writer = csv.writer(fh)
+        writer.writerow(TIMESERIES_COLUMNS)
+        for row in ts:
+            writer.writerow([repr(float(v)) for v in row])
+
+
+def read_timeseries_csv(path: Path) -> np.ndarray:
+    with open(path, newline='') as fh:
+        reader = csv.reader(fh)
+        header = next(reader)
+        if tuple(header) != TIMESERIES_COLUMNS:
+            raise ValueError(f'{path}: unexpected header (not a timeseries.csv of this project)')
+        return np.array([[float(v) for v in row] for row in reader])
+
+
+def write_metrics(metrics: dict[str, Any], path: Path) -> None:
+    def clean(v: Any) -> Any:
+        return None if isinstance(v, float) and not math.isfinite(v) else v
+    path.write_text(json.dumps({k: clean(v) for k, v in metrics.items()}, indent=2) + '\n')
+
+
+_AXIS_LABELS = ('x', 'y', 'z', 'φ', 'θ', 'ψ')
+
+
+def plot_run(ts: np.ndarray, scenario: Scenario, model: ArmModel, out_dir: Path) -> list[Path]:
+    """Figures in the layout of the thesis's 5.3-5.13: errors, velocity errors, force; XYZ path."""
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    t = ts[:, COL['t']]
+    control = scenario.follower.control
+    s_p = control.selection_position.astype(bool)
+    s_f = control.effective_selection_force.astype(bool)
+    err = task_errors(ts)
+    follower_vel = task_velocities(model, _block(ts, 'q1'), _block(ts, 'qd1'))
+    vel_err = task_velocities(model, _block(ts, 'ql1'), _block(ts, 'qdl1')) - follower_vel
+    force, force_desired = _block(ts, 'fx'), _block(ts, 'fdx')
+    normal_axis = int(np.argmax(np.abs(scenario.wall.normal)))
+
+    fig, axes = plt.subplots(4, 1, figsize=(8, 10), sharex=True)
+    for i in np.flatnonzero(s_p[:3]):
+        axes[0].plot(t, err[:, i], label=f'{_AXIS_LABELS[i]} [m]')
+    axes[0].set_ylabel('position error\n$X_l - X$ (S_p)')
+    for i in 3 + np.flatnonzero(s_p[3:]):
+        axes[1].plot(t, err[:, i], label=f'{_AXIS_LABELS[i]} [rad]')
+    axes[1].set_ylabel('orientation error [rad]')
+    for i in np.flatnonzero(s_p):
+        axes[2].plot(t, vel_err[:, i], label=_AXIS_LABELS[i])
+    for i in np.flatnonzero(s_f):
+        axes[2].plot(t, follower_vel[:, i], '--', label=f'{_AXIS_LABELS[i]}: velocity $\\dot X$ (S_f axis)')
+    axes[2].set_ylabel('velocity error\n$\\dot X_l - \\dot X$')
+    axes[3].plot(t, force[:, normal_axis], label='F (measured)')
+    axes[3].plot(t, force_desired[:, normal_axis], 'k--', label='$F_d$')
+    axes[3].set_ylabel(f'force along {_AXIS_LABELS[normal_axis]} [N]')
+    axes[3].set_xlabel('t [s]')
+    for ax in axes:
+        ax.grid(True, alpha=0.3)
+        if ax.lines:
+            ax.legend(loc='upper right', fontsize=8)
+    fig.suptitle(f'{scenario.name} (thesis Fig. {scenario.thesis_figure}): {control.controller}')
+    fig.tight_layout()
+    errors_png = out_dir / 'errors_force.png'
+    fig.savefig(errors_png, dpi=90)
+    plt.close(fig)
+
+    fig = plt.figure(figsize=(7, 6))
+    ax = fig.add_subplot(projection='3d')
+    pose, leader = _block(ts, 'x'), _block(ts, 'xl')
+    ax.plot(pose[:, 0], pose[:, 1], pose[:, 2], label='follower')
+    ax.plot(leader[:, 0], leader[:, 1], leader[:, 2], '--', label='leader')
+    ys = scenario.wall.offset
+    xx, zz = np.meshgrid(np.linspace(-0.3, 0.3, 2), np.linspace(0.7, 1.3, 2))
+    ax.plot_surface(xx, np.full_like(xx, ys), zz, alpha=0.2, color='gray')
+    ax.set_xlabel('x [m]')
+    ax.set_ylabel('y [m]')
+    ax.set_zlabel('z [m]')
+    ax.set_title(f'{scenario.name}: XYZ path, wall y = {ys} m')
+    ax.legend()
+    path_png = out_dir / 'path_xyz.png'
+    fig.savefig(path_png, dpi=90)
+    plt.close(fig)
+    return [errors_png, path_png]
+
+
+def write_run_outputs(ts: np.ndarray, scenario: Scenario, out_dir: Path, metrics: dict[str, Any],
+                      plots: bool = True) -> list[Path]:
+    """``metrics.json``, ``timeseries.csv``, ``scenario.yaml`` and ``plots/`` into ``out_dir``."""
+    import yaml
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    write_metrics(metrics, out_dir / 'metrics.json')
+    write_timeseries_csv(ts, out_dir / 'timeseries.csv')
+    (out_dir / 'scenario.yaml').write_text(yaml.safe_dump(scenario.source, sort_keys=False))
+    files = [out_dir / 'metrics.json', out_dir / 'timeseries.csv', out_dir / 'scenario.yaml']
+    if plots:
+        files += plot_run(ts, scenario, ArmModel(scenario.robot), out_dir / 'plots')
+    return files
