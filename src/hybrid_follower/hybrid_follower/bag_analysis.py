@@ -1,0 +1,114 @@
+"""Read a recorded bag with ``rosbags`` only and rebuild the run's time series (no rclpy).
+
+The rows are aligned by header stamp on the 10 ms control grid: for step k the follower's
+``joint_states``, the leader's ``joint_state_full`` (q, q̇, q̈), the follower's ``joint_command``
+(τ) and ``wrench`` stamped t_k. Poses are recomputed from the joint states with the same model
+code the controller uses, and the wrench (sensor frame) is converted to the thesis's F (world).
+F_d comes from ``/<follower>/status`` when recorded, else from the scenario's profile.
+"""
+
+from __future__ import annotations
+
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+from rosbags.rosbag2 import Reader
+from rosbags.typesys import Stores, get_typestore
+
+from arm_sim.euler import euler_zyx
+from arm_sim.model import ArmModel
+from hybrid_follower.headless import TIMESERIES_COLUMNS
+from hybrid_follower.hybrid import LeaderObserver
+from hybrid_follower.scenario import Scenario
+from wall_sensor.sensor import sensor_to_world
+
+
+class BagAnalysisError(RuntimeError):
+    """The bag lacks a topic or steps needed to rebuild the time series."""
+
+
+def _stamp_ns(header) -> int:
+    return int(header.stamp.sec) * 1_000_000_000 + int(header.stamp.nanosec)
+
+
+def read_messages(bag: Path, topics: list[str]) -> dict[str, dict[int, object]]:
+    """topic -> {stamp_ns: deserialized message} (last one wins per stamp)."""
+    store = get_typestore(Stores.ROS2_JAZZY)
+    out: dict[str, dict[int, object]] = defaultdict(dict)
+    with Reader(bag) as reader:
+        conns = [c for c in reader.connections if c.topic in topics]
+        for conn, _ts, raw in reader.messages(connections=conns):
+            msg = store.deserialize_cdr(raw, conn.msgtype)
+            out[conn.topic][_stamp_ns(msg.header) if hasattr(msg, 'header') else _ts] = msg
+    return out
+
+
+def topic_counts(bag: Path) -> dict[str, int]:
+    with Reader(bag) as reader:
+        return {c.topic: c.msgcount for c in reader.connections}
+
+
+def timeseries_from_bag(bag: Path, scenario: Scenario, follower: str = 'follower',
+                        leader: str = 'leader') -> np.ndarray:
+    topics = [f'/{follower}/joint_states', f'/{follower}/joint_command', f'/{follower}/wrench',
+              f'/{leader}/joint_state_full', f'/{follower}/status']
+    msgs = read_messages(bag, topics)
+    for needed in topics[:4]:
+        if not msgs.get(needed):
+            raise BagAnalysisError(f'{bag}: topic {needed} missing or empty')
+    period_ns = round(scenario.control_period * 1e9)
+    commanded = sorted(msgs[topics[1]])
+    model = ArmModel(scenario.robot)
+    data = model.new_data()
+    observer = LeaderObserver(model, scenario.leader.transform, scenario.follower.control.min_cos_theta)
+    status = msgs.get(topics[4], {})
+    rows = []
+    euler = None
+    for stamp in commanded:
+        k = round(stamp / period_ns)
+        try:
+            js, cmd, wr, lf = (msgs[topics[0]][stamp], msgs[topics[1]][stamp], msgs[topics[2]][stamp],
+                               msgs[topics[3]][stamp])
+        except KeyError as exc:
+            raise BagAnalysisError(f'{bag}: step {k} (t = {stamp * 1e-9:.2f} s) lacks a message ({exc})') from None
+        q, qd = np.asarray(js.position, dtype=float), np.asarray(js.velocity, dtype=float)
+        point = lf.points[0]
+        ql, qdl, qddl = (np.asarray(point.positions, dtype=float), np.asarray(point.velocities, dtype=float),
+                         np.asarray(point.accelerations, dtype=float))
+        rot, pos = model.flange_pose(data, q)
+        euler = euler_zyx(rot, euler)
+        w = wr.wrench
+        wrench_sensor = np.array([w.force.x, w.force.y, w.force.z, w.torque.x, w.torque.y, w.torque.z])
+        force = sensor_to_world(wrench_sensor, rot)
+        t = k * scenario.control_period
+        if stamp in status:
+            f_d = np.asarray(status[stamp].data, dtype=float)[STATUS_FD_SLICE]
+        else:
+            f_d = scenario.follower.force_reference.wrench(t)
+        rows.append(np.concatenate([[t], q, qd, np.asarray(cmd.effort, dtype=float), pos, euler, ql, qdl, qddl,
+                                    observer.motion(ql, qdl, qddl).pose, force, f_d]))
+    if not rows:
+        raise BagAnalysisError(f'{bag}: no commanded steps')
+    ts = np.array(rows)
+    assert ts.shape[1] == len(TIMESERIES_COLUMNS)
+    return ts
+
+
+# Layout of /<follower>/status (std_msgs/Float64MultiArray), see hybrid_follower.follower_node.
+STATUS_FD_SLICE = slice(25, 31)
+STATUS_DROPPED_INDEX = 32
+STATUS_SATURATED_INDEX = 33
+
+
+def status_counters(bag: Path, followers: list[str]) -> tuple[int, int]:
+    """(dropped messages, saturated steps) summed over followers, from their last status message."""
+    msgs = read_messages(bag, [f'/{ns}/status' for ns in followers])
+    dropped = saturated = 0
+    for ns in followers:
+        by_stamp = msgs.get(f'/{ns}/status')
+        if by_stamp:
+            last = np.asarray(by_stamp[max(by_stamp)].data, dtype=float)
+            dropped += int(last[STATUS_DROPPED_INDEX])
+            saturated += int(last[STATUS_SATURATED_INDEX])
+    return dropped, saturated

@@ -1,0 +1,147 @@
+"""Recorder node: every topic of the graph, raw CDR bytes, into a rosbag2 bag (MCAP) via ``rosbags``.
+
+Replaces ``ros2 bag record`` (not available from PyPI). It subscribes with ``raw=True`` so
+messages are stored exactly as they crossed the middleware, stamped with the receive time of the
+node's clock (wall time, as rosbag2 does). The scenario config used and the software version are
+written next to the bag (``scenario.yaml``, ``run_info.json``).
+
+Start-up: the recorder subscribes to every data topic first and subscribes to ``/clock`` only
+once each data subscription is matched to a publisher. The lockstep coordinator waits for the
+``/clock`` subscriber count that includes the recorder, so no step is published before the
+recorder is ready.
+
+The bag is closed on SIGINT/SIGTERM (the writer's ``close()`` writes the MCAP summary and
+``metadata.yaml``). Messages are flushed to the file as they arrive.
+"""
+
+from __future__ import annotations
+
+import json
+import signal
+import sys
+from pathlib import Path
+
+from rclpy.node import Node
+from rclpy.qos import QoSProfile
+from rosbags.rosbag2 import StoragePlugin, Writer
+from rosbags.typesys import Stores, get_typestore
+
+from arm_sim.ros_common import CLOCK_QOS, COMMAND_QOS, SENSOR_QOS, STATE_QOS, STATUS_QOS, TARGET_QOS
+
+SOFTWARE_VERSION = '0.1.0'
+
+
+def graph_topics(followers: list[str], leader: str = 'leader') -> dict[str, tuple[str, QoSProfile]]:
+    """Topic -> (ROS type, QoS) of the whole graph for one leader and the given follower namespaces."""
+    topics: dict[str, tuple[str, QoSProfile]] = {
+        f'/{leader}/joint_states': ('sensor_msgs/msg/JointState', STATE_QOS),
+        f'/{leader}/joint_state_full': ('trajectory_msgs/msg/JointTrajectory', STATE_QOS),
+        f'/{leader}/joint_command': ('sensor_msgs/msg/JointState', COMMAND_QOS),
+    }
+    for ns in followers:
+        topics.update({
+            f'/{ns}/joint_states': ('sensor_msgs/msg/JointState', STATE_QOS),
+            f'/{ns}/joint_state_full': ('trajectory_msgs/msg/JointTrajectory', STATE_QOS),
+            f'/{ns}/joint_command': ('sensor_msgs/msg/JointState', COMMAND_QOS),
+            f'/{ns}/wrench': ('geometry_msgs/msg/WrenchStamped', SENSOR_QOS),
+            f'/{ns}/status': ('std_msgs/msg/Float64MultiArray', STATUS_QOS),
+            f'/{ns}/target_wrench': ('geometry_msgs/msg/WrenchStamped', TARGET_QOS),
+        })
+    return topics
+
+
+def _ros_class(type_name: str):
+    pkg, _, name = type_name.split('/')
+    module = __import__(f'{pkg}.msg', fromlist=[name])
+    return getattr(module, name)
+
+
+class BagRecorder(Node):
+    """Subscribes raw to ``topics`` and writes them with a rosbags MCAP writer."""
+
+    def __init__(self, bag_path: Path, topics: dict[str, tuple[str, QoSProfile]],
+                 optional_topics: set[str] = frozenset(), **kwargs) -> None:
+        super().__init__('bag_recorder', **kwargs)
+        self._typestore = get_typestore(Stores.ROS2_JAZZY)
+        self._writer = Writer(bag_path, version=9, storage_plugin=StoragePlugin.MCAP)
+        self._writer.open()
+        self._closed = False
+        self.counts: dict[str, int] = {}
+        self._pending: set[str] = set(topics) - set(optional_topics)
+        self._subs = []
+        for topic, (type_name, qos) in {**topics, '/clock': ('rosgraph_msgs/msg/Clock', CLOCK_QOS)}.items():
+            conn = self._writer.add_connection(topic, type_name, typestore=self._typestore)
+            self.counts[topic] = 0
+            if topic == '/clock':
+                self._clock_args = (conn, type_name, qos)
+                continue
+            self._subs.append(self.create_subscription(_ros_class(type_name), topic, self._writer_cb(topic, conn),
+                                                       qos, raw=True))
+        self._clock_sub = None
+        self._ready_timer = self.create_timer(0.05, self._check_ready)
+
+    def _writer_cb(self, topic: str, conn):
+        def cb(data: bytes) -> None:
+            if self._closed:
+                return
+            self._writer.write(conn, self.get_clock().now().nanoseconds, data)
+            self.counts[topic] += 1
+        return cb
+
+    def _check_ready(self) -> None:
+        for sub in self._subs:
+            if sub.topic_name in self._pending and sub.get_publisher_count() > 0:
+                self._pending.discard(sub.topic_name)
+        if not self._pending and self._clock_sub is None:
+            conn, type_name, qos = self._clock_args
+            self._clock_sub = self.create_subscription(_ros_class(type_name), '/clock', self._writer_cb('/clock', conn),
+                                                       qos, raw=True)
+            self._ready_timer.cancel()
+            self.get_logger().info('recorder ready: every data topic matched')
+
+    def close(self) -> None:
+        if not self._closed:
+            self._closed = True
+            self._writer.close()
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m hybrid_follower.recorder BAG_DIR --followers follower [--info JSON]``."""
+    import argparse
+
+    import rclpy
+    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+
+    p = argparse.ArgumentParser(description='Record the hybrid graph into a rosbag2 (MCAP) bag.')
+    p.add_argument('bag', type=Path)
+    p.add_argument('--followers', nargs='+', default=['follower'])
+    p.add_argument('--leader', default='leader')
+    p.add_argument('--info', default='{}', help='JSON written to run_info.json beside the bag')
+    args, ros_args = p.parse_known_args(argv)
+    rclpy.init(args=ros_args)
+    topics = graph_topics(args.followers, args.leader)
+    optional = {t for t in topics if t.endswith('/target_wrench') or t.endswith('/status')}
+    node = BagRecorder(args.bag, topics, optional)
+    info = json.loads(args.info)
+    info['software_version'] = SOFTWARE_VERSION
+    (args.bag.parent / 'run_info.json').write_text(json.dumps(info, indent=2) + '\n')
+
+    def stop(signum, _frame):
+        raise KeyboardInterrupt
+    signal.signal(signal.SIGTERM, stop)
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    try:
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.close()
+        print(json.dumps({'recorded': node.counts}), flush=True)
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
