@@ -13,15 +13,15 @@ from collections import defaultdict
 from pathlib import Path
 
 import numpy as np
-from rosbags.rosbag2 import Reader
-from rosbags.typesys import Stores, get_typestore
-
 from arm_sim.euler import euler_zyx
 from arm_sim.model import ArmModel
+from rosbags.rosbag2 import Reader
+from rosbags.typesys import Stores, get_typestore
+from wall_sensor.sensor import sensor_to_world
+
 from hybrid_follower.headless import TIMESERIES_COLUMNS
 from hybrid_follower.hybrid import LeaderObserver
 from hybrid_follower.scenario import Scenario
-from wall_sensor.sensor import sensor_to_world
 
 
 class BagAnalysisError(RuntimeError):

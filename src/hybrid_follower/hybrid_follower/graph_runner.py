@@ -39,7 +39,7 @@ class NodeProcess:
     log: Any = field(default=None, repr=False)
 
     def start(self, env: dict[str, str]) -> None:
-        self.log = open(self.log_path, 'w')  # noqa: SIM115 - closed in stop()
+        self.log = open(self.log_path, 'w')
         self.process = subprocess.Popen(self.argv, env=env, stdout=self.log, stderr=subprocess.STDOUT,
                                         stdin=subprocess.DEVNULL)
 

@@ -21,12 +21,11 @@ import signal
 import sys
 from pathlib import Path
 
+from arm_sim.ros_common import CLOCK_QOS, COMMAND_QOS, SENSOR_QOS, STATE_QOS, STATUS_QOS, TARGET_QOS
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
-
-from arm_sim.ros_common import CLOCK_QOS, COMMAND_QOS, SENSOR_QOS, STATE_QOS, STATUS_QOS, TARGET_QOS
 
 SOFTWARE_VERSION = '0.1.0'
 
