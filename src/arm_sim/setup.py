@@ -19,6 +19,7 @@ setup(
     entry_points={
         'console_scripts': [
             'plant_node = arm_sim.plant_node:main',
+            'clock_node = arm_sim.clock_node:main',
             'export_urdf = arm_sim.urdf:main',
         ],
     },

@@ -58,7 +58,7 @@ def timeseries_from_bag(bag: Path, scenario: Scenario, follower: str = 'follower
         if not msgs.get(needed):
             raise BagAnalysisError(f'{bag}: topic {needed} missing or empty')
     period_ns = round(scenario.control_period * 1e9)
-    commanded = sorted(msgs[topics[1]])
+    commanded = [s for s in sorted(msgs[topics[1]]) if round(s / period_ns) < scenario.steps]
     model = ArmModel(scenario.robot)
     data = model.new_data()
     observer = LeaderObserver(model, scenario.leader.transform, scenario.follower.control.min_cos_theta)
@@ -112,3 +112,19 @@ def status_counters(bag: Path, followers: list[str]) -> tuple[int, int]:
             dropped += int(last[STATUS_DROPPED_INDEX])
             saturated += int(last[STATUS_SATURATED_INDEX])
     return dropped, saturated
+
+
+def loop_wall_time(bag: Path) -> float | None:
+    """Wall seconds from the first /clock message to the last joint_command, by receive time."""
+    first = last = None
+    with Reader(bag) as reader:
+        clock = [c for c in reader.connections if c.topic == '/clock']
+        cmds = [c for c in reader.connections if c.topic.endswith('/joint_command')]
+        for _c, ts, _raw in reader.messages(connections=clock):
+            first = ts
+            break
+        for _c, ts, _raw in reader.messages(connections=cmds):
+            last = ts
+    if first is None or last is None or last <= first:
+        return None
+    return (last - first) * 1e-9

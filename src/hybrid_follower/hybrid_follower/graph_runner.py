@@ -99,7 +99,8 @@ def graph_processes(scenario_file: Path, scenario: Scenario, out_dir: Path, mode
         procs.append(NodeProcess(f'{ns}_sensor', _ros('wall_sensor.sensor_node', ns, {'scenario_file': sf}),
                                  logs / f'{ns}_sensor.log'))
         procs.append(NodeProcess(f'{ns}_controller', _ros('hybrid_follower.follower_node', ns,
-                                                          {'scenario_file': sf, 'follower_namespace': ns}),
+                                                          {'scenario_file': sf, 'follower_namespace': ns,
+                                                           'leader_namespace': 'leader', 'clock_mode': mode}),
                                  logs / f'{ns}_controller.log'))
     if mode == 'lockstep':
         # Subscribers of /clock: every plant and the recorder.
@@ -167,7 +168,7 @@ def run_graph(scenario: Scenario, out_dir: Path, mode: str = 'lockstep', plots: 
               domain_id: int | None = None, timeout: float | None = None) -> dict[str, Any]:
     """Run ``scenario`` through the node graph, record the bag, analyse it; returns the metrics."""
     from hybrid_follower.analysis import compute_metrics, write_run_outputs
-    from hybrid_follower.bag_analysis import status_counters, timeseries_from_bag
+    from hybrid_follower.bag_analysis import loop_wall_time, status_counters, timeseries_from_bag
 
     out_dir.mkdir(parents=True, exist_ok=True)
     scenario_file = out_dir / 'scenario.yaml'
@@ -205,8 +206,10 @@ def run_graph(scenario: Scenario, out_dir: Path, mode: str = 'lockstep', plots: 
         raise GraphRunError(f'node recorder exited with status {codes["recorder"]}; the bag may be incomplete')
     ts = timeseries_from_bag(out_dir / 'bag', scenario, namespaces[0])
     dropped, saturated = status_counters(out_dir / 'bag', namespaces)
-    metrics = compute_metrics(ts, scenario, mode=mode, wall_time_s=wall, dropped_messages=dropped,
+    loop = loop_wall_time(out_dir / 'bag')
+    metrics = compute_metrics(ts, scenario, mode=mode, wall_time_s=loop if loop else wall, dropped_messages=dropped,
                               saturated_steps=saturated)
     metrics['followers'] = len(namespaces)
+    metrics['total_wall_time_s'] = wall  # including process start-up and discovery
     write_run_outputs(ts, scenario, out_dir, metrics, plots=plots)
     return metrics

@@ -1,0 +1,173 @@
+"""Lockstep coordinator: the single ``/clock`` publisher of a lockstep run (DESIGN section 8).
+
+    python -m arm_sim.clock_node --ros-args -p period:=0.01 -p steps:=2000 \\
+        -p plants:="['leader', 'follower']" -p expected_clock_subscribers:=2
+
+Parameters (read-only, validated at start-up)
+    ``period`` (double, s)               control period T (must equal the scenario's)
+    ``steps`` (int >= 1)                 control steps to run (t_0 .. t_{steps-1} are answered)
+    ``plants`` (string[])                namespaces of the plants ('leader', '/follower', ...)
+    ``expected_clock_subscribers`` (int) matched ``/clock`` subscriptions to wait for before t_0
+                                         (at least one per plant; more if other nodes use sim time)
+    ``startup_timeout_s`` (double)       fail if the graph is not ready within this wall time (0 = never)
+    ``step_timeout_s`` (double)          fail if one step does not complete within this wall time (0 = never)
+
+Protocol (see also :mod:`arm_sim.plant_node`)
+    Start-up: a wall-clock timer polls, without blind sleeps, until ``/clock`` has at least
+    ``expected_clock_subscribers`` matched subscriptions, every ``<plant>/joint_states`` has a
+    publisher (the plant is up) and every ``<plant>/joint_command`` subscription of this node is
+    matched to a publisher (the plant's controller is up). Then it publishes ``/clock`` = t_0.
+    Step k: the plants publish their state t_k, the controllers answer with commands stamped t_k;
+    this node subscribes to every ``<plant>/joint_command`` and, once each plant's command stamped
+    t_k has arrived, publishes ``/clock`` = t_{k+1}. (A plant that sees the clock before the command
+    publishes its next state as soon as it has stepped.) Commands for any other step are ignored
+    here; the plants drop and count them. After ``steps`` steps it publishes the final clock
+    t_steps, logs 'lockstep done' and sets ``done``; run as a process it then exits 0.
+    Failure: if start-up or a step exceeds its timeout it logs which plant's command (or which
+    start-up condition) is missing and at which step, sets ``failed`` and ``done`` and exits 1.
+"""
+
+from __future__ import annotations
+
+import time
+
+from rclpy.duration import Duration
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+
+from arm_sim.ros_common import (
+    CLOCK_QOS,
+    CLOCK_TOPIC,
+    COMMAND_QOS,
+    MessageError,
+    declare,
+    period_ns,
+    require,
+    run_node,
+    step_index,
+    step_stamp,
+)
+
+POLL_PERIOD_S = 0.02  # start-up polling and watchdog, wall clock
+
+
+class LockstepClock(Node):
+    """Publishes /clock t_k and advances when every plant's command for step k has arrived."""
+
+    def __init__(self, node_name: str = 'lockstep_clock', **kwargs) -> None:
+        super().__init__(node_name, **kwargs)
+        self.period = declare(self, 'period', 0.01, 'Control period T [s]; must equal the scenario control_period_s')
+        self.steps = declare(self, 'steps', 1, 'Number of control steps to run (t_0 .. t_{steps-1})')
+        plants = declare(self, 'plants', ['leader', 'follower'], 'Namespaces of the plants to keep in lockstep')
+        self.expected_clock_subscribers = declare(
+            self, 'expected_clock_subscribers', 2, 'Matched /clock subscriptions to wait for before t_0')
+        self.startup_timeout = declare(self, 'startup_timeout_s', 60.0, 'Fail if the graph is not ready in this time')
+        self.step_timeout = declare(self, 'step_timeout_s', 10.0, 'Fail if one step takes longer than this (wall)')
+        require(isinstance(self.period, float), 'period', f'expected a double, got {self.period!r}')
+        try:
+            period_ns(self.period)
+        except ValueError as exc:
+            require(False, 'period', str(exc))
+        require(self.steps >= 1, 'steps', f'expected an integer >= 1, got {self.steps}')
+        require(len(plants) >= 1 and all(isinstance(p, str) and p.strip('/') for p in plants), 'plants',
+                f'expected a non-empty list of namespaces, got {list(plants)!r}')
+        self.plants = ['/' + p.strip('/') for p in plants]
+        require(len(set(self.plants)) == len(self.plants), 'plants', f'duplicate namespace in {self.plants}')
+        require(self.expected_clock_subscribers >= len(self.plants), 'expected_clock_subscribers',
+                f'expected at least one per plant ({len(self.plants)}), got {self.expected_clock_subscribers}')
+        require(self.startup_timeout >= 0, 'startup_timeout_s', f'expected >= 0, got {self.startup_timeout}')
+        require(self.step_timeout >= 0, 'step_timeout_s', f'expected >= 0, got {self.step_timeout}')
+
+        self.k = -1  # the step announced on /clock; -1 before t_0
+        self.done = False
+        self.failed: str | None = None
+        self.exit_status = 0
+        self.wall_time_s: float | None = None
+        self._answered: set[str] = set()
+        self._created = time.monotonic()
+        self._started: float | None = None
+        self._last_progress = self._created
+
+        self._clock_pub = self.create_publisher(Clock, CLOCK_TOPIC, CLOCK_QOS)
+        self._command_subs = {
+            ns: self.create_subscription(JointState, f'{ns}/joint_command',
+                                         lambda msg, ns=ns: self._on_command(ns, msg), COMMAND_QOS)
+            for ns in self.plants}
+        self._timer = self.create_timer(POLL_PERIOD_S, self._on_poll)
+        self.get_logger().info(f'lockstep clock: {self.steps} steps of {self.period} s for {self.plants}; '
+                               f'waiting for {self.expected_clock_subscribers} /clock subscribers')
+
+    def missing(self) -> list[str]:
+        """Start-up conditions not yet met (empty when the graph is ready)."""
+        out = []
+        n = self._clock_pub.get_subscription_count()
+        if n < self.expected_clock_subscribers:
+            out.append(f'{CLOCK_TOPIC} has {n} of {self.expected_clock_subscribers} subscribers')
+        for ns, sub in self._command_subs.items():
+            if self.count_publishers(f'{ns}/joint_states') < 1:
+                out.append(f'no publisher on {ns}/joint_states (plant {ns} not up)')
+            if sub.get_publisher_count() < 1:
+                out.append(f'no publisher on {ns}/joint_command (controller of {ns} not up)')
+        return out
+
+    def _on_poll(self) -> None:
+        if self.done:
+            return
+        now = time.monotonic()
+        if self.k < 0:
+            missing = self.missing()
+            if not missing:
+                self._started = self._last_progress = now
+                self.get_logger().info('graph ready: publishing t_0')
+                self._publish_clock(0)
+            elif self.startup_timeout and now - self._created > self.startup_timeout:
+                self._fail(f'graph not ready after {self.startup_timeout} s: ' + '; '.join(missing))
+            return
+        if self.step_timeout and now - self._last_progress > self.step_timeout:
+            waiting = [ns for ns in self.plants if ns not in self._answered]
+            self._fail(f'step {self.k} (t = {self.k * self.period:.3f} s) not completed after {self.step_timeout} s: '
+                       f'no command stamped t_{self.k} from {waiting}')
+
+    def _on_command(self, ns: str, msg: JointState) -> None:
+        if self.done or self.k < 0:
+            return
+        try:
+            k = step_index(msg.header.stamp, self.period)
+        except MessageError:
+            return  # the plant drops and counts it
+        if k != self.k:
+            return
+        self._answered.add(ns)
+        if len(self._answered) == len(self.plants):
+            self._answered.clear()
+            self._last_progress = time.monotonic()
+            self._publish_clock(self.k + 1)
+            if self.k >= self.steps:
+                self.done = True
+                self.wall_time_s = time.monotonic() - self._started
+                self.get_logger().info(f'lockstep done: {self.steps} steps ({self.steps * self.period:.3f} s sim) in '
+                                       f'{self.wall_time_s:.3f} s wall')
+
+    def _publish_clock(self, k: int) -> None:
+        self.k = k
+        self._clock_pub.publish(Clock(clock=step_stamp(k, self.period)))
+
+    def _fail(self, reason: str) -> None:
+        self.failed = reason
+        self.exit_status = 1
+        self.done = True
+        self.get_logger().error(f'lockstep failed: {reason}')
+
+    def destroy_node(self) -> None:
+        if self.done and not self.failed:
+            self._clock_pub.wait_for_all_acked(Duration(seconds=1.0))  # let the final clock reach the plants
+        super().destroy_node()
+
+
+def main(args: list[str] | None = None) -> int:
+    return run_node(LockstepClock, args, done=lambda node: node.done)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,212 @@
+"""Plant node: one simulated arm (``ArmPlant``) on the ROS graph.
+
+Run one per arm, in the arm's namespace::
+
+    python -m arm_sim.plant_node --ros-args -r __ns:=/leader -p scenario_file:=circle_step
+    python -m arm_sim.plant_node --ros-args -r __ns:=/follower -p scenario_file:=circle_step
+
+Parameters (read-only, validated at start-up; a bad value names the parameter and the node exits 1)
+    ``scenario_file`` (string)  scenario name from ``config/scenarios/`` or a path to a scenario file
+    ``arm`` (string)            'leader' or 'follower'; '' (default) = the last part of the namespace.
+                                The follower has the scenario's wall, the leader none.
+    ``joint_name_prefix``       joint names are ``<prefix>1..6``; '' (default) = '<arm>_joint_'
+    ``clock_mode`` (string)     'lockstep' (default) or 'realtime'
+
+Topics (relative, i.e. in the node's namespace)
+    sub ``joint_command``    sensor_msgs/JointState: ``effort`` = joint torque [N m], ``header.stamp`` =
+                             the stamp of the state the command answers (t_k)
+    pub ``joint_states``     sensor_msgs/JointState: ``position`` q [rad], ``velocity`` q̇ [rad/s],
+                             ``effort`` = the torque being applied at that instant (the command of the
+                             previous step; at t_0 the initial gravity/Coriolis hold torque),
+                             ``header.stamp`` = the simulated time of the state
+    pub ``joint_state_full`` trajectory_msgs/JointTrajectory: the same state plus the measured joint
+                             acceleration, for consumers that need q̈ (the follower controller reads
+                             the leader's): ``header.stamp`` = state time, ``joint_names``, exactly one
+                             point with ``positions`` q, ``velocities`` q̇, ``accelerations`` q̈ =
+                             ``ArmPlant.measured_acceleration()`` (q̈ at this state under the torque
+                             being applied, as an accelerometer would read it), ``effort`` = the applied
+                             torque, ``time_from_start`` = 0
+    sub ``/clock``           rosgraph_msgs/Clock (lockstep only)
+
+Lockstep protocol (deterministic; the coordinator is :mod:`arm_sim.clock_node`)
+    The plant holds its state at step k (t_k = k T, stamps are exact integer nanoseconds).
+    1. On ``/clock`` >= t_k it publishes its state t_k (once).
+    2. On a ``joint_command`` stamped t_k it integrates one period with that torque held
+       (``ArmPlant.step``), now holds state k+1 and does *not* publish it yet.
+    3. The coordinator advances ``/clock`` to t_{k+1} once every plant's command stamped t_k has
+       arrived. The plant receives that command and that clock on different subscriptions, so their
+       order is not guaranteed: if ``/clock`` t_{k+1} arrives before the command t_k, the plant
+       remembers the clock and publishes state t_{k+1} as soon as it has stepped (rule 1 again).
+    A command whose stamp is not the current step, or that is malformed (not 6 finite efforts, other
+    joint names), is dropped and counted (``dropped``; warnings throttled); it never moves the plant.
+    The sequence of torques a plant integrates is therefore exactly the commanded sequence, whatever
+    the message interleaving, which is what makes the graph bit-identical to the headless loop.
+
+Realtime (``clock_mode: realtime``)
+    A wall-clock timer at 1/T. The first tick publishes state t_0; every later tick integrates one
+    period with the latest command held (zero-order hold; before any command the initial hold
+    torque), then publishes the new state. Stamps are still k T from the plant's start. Commands
+    older than the latest applied one, or stamped in the future, are dropped and counted.
+
+Dependency note: the scenario schema (``load_scenario``) and the initial-state solver
+(``initial_states``, which needs the leader's trajectory) live in ``hybrid_follower``, so this node
+imports it at run time although ``arm_sim``'s package.xml does not (and, without a cycle, cannot)
+declare it.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from builtin_interfaces.msg import Duration
+from hybrid_follower.headless import initial_states
+from hybrid_follower.scenario import Scenario, load_scenario
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+from arm_sim.contact import Wall
+from arm_sim.model import ArmModel
+from arm_sim.plant import ArmPlant
+from arm_sim.robot_config import N_JOINTS
+from arm_sim.ros_common import (
+    CLOCK_QOS,
+    CLOCK_TOPIC,
+    COMMAND_QOS,
+    STATE_QOS,
+    MessageError,
+    as_vector,
+    check_names,
+    declare,
+    float_array,
+    joint_state,
+    require,
+    run_node,
+    step_index,
+    step_stamp,
+)
+
+ARMS = ('leader', 'follower')
+CLOCK_MODES = ('lockstep', 'realtime')
+
+
+class PlantNode(Node):
+    """Integrates one arm; lockstep on ``/clock`` or free-running on a wall-clock timer."""
+
+    def __init__(self, scenario: Scenario | None = None, node_name: str = 'plant', **kwargs) -> None:
+        """``scenario``: an already-loaded scenario (tests, embedding); otherwise from ``scenario_file``.
+
+        ``kwargs`` go to :class:`rclpy.node.Node` (``context``, ``namespace``, ``parameter_overrides``).
+        """
+        super().__init__(node_name, **kwargs)
+        scenario_file = declare(self, 'scenario_file', '', 'Scenario name (config/scenarios) or scenario file path')
+        arm = declare(self, 'arm', '', "'leader' or 'follower' ('' = last part of the namespace)")
+        prefix = declare(self, 'joint_name_prefix', '', "Joint names are <prefix>1..6 ('' = '<arm>_joint_')")
+        clock_mode = declare(self, 'clock_mode', 'lockstep', "'lockstep' (advance on /clock + command) or 'realtime'")
+        arm = arm or self.get_namespace().rstrip('/').rsplit('/', 1)[-1]
+        require(arm in ARMS, 'arm',
+                f'expected one of {list(ARMS)}, got {arm!r} (set it, or run in namespace /leader or /follower)')
+        require(clock_mode in CLOCK_MODES, 'clock_mode', f'expected one of {list(CLOCK_MODES)}, got {clock_mode!r}')
+        if scenario is None:
+            require(bool(scenario_file), 'scenario_file', 'required (a scenario name or a file path)')
+            scenario = load_scenario(scenario_file)
+        self.arm = arm
+        self.clock_mode = clock_mode
+        self.period = scenario.control_period
+        self.joint_names = [f'{prefix or arm + "_joint_"}{i}' for i in range(1, N_JOINTS + 1)]
+
+        model = ArmModel(scenario.robot)
+        init = initial_states(model, scenario)
+        if arm == 'leader':
+            self.plant = ArmPlant(model, init.leader_q, init.leader_qd, None, scenario.plant)
+        else:
+            self.plant = ArmPlant(model, init.follower_q, None, Wall(scenario.wall), scenario.plant)
+
+        self.k = 0  # the step whose state the plant holds
+        self.dropped = 0
+        self._published_k = -1
+        self._clock_k = -1  # latest step announced on /clock
+        self._latest_command: np.ndarray | None = None  # realtime zero-order hold
+        self._latest_command_k = -1
+
+        self._state_pub = self.create_publisher(JointState, 'joint_states', STATE_QOS)
+        self._full_pub = self.create_publisher(JointTrajectory, 'joint_state_full', STATE_QOS)
+        self._command_sub = self.create_subscription(JointState, 'joint_command', self._on_command, COMMAND_QOS)
+        if clock_mode == 'lockstep':
+            self._clock_sub = self.create_subscription(Clock, CLOCK_TOPIC, self._on_clock, CLOCK_QOS)
+        else:
+            self._timer = self.create_timer(self.period, self._on_tick)
+        self.get_logger().info(f'{arm} plant ready ({clock_mode}, T = {self.period} s, joints {self.joint_names[0]}..)')
+
+    # --- lockstep -------------------------------------------------------------------------------
+    def _on_clock(self, msg: Clock) -> None:
+        try:
+            k = step_index(msg.clock, self.period)
+        except MessageError as exc:
+            self._drop(f'/clock: {exc}')
+            return
+        self._clock_k = max(self._clock_k, k)
+        self._publish_if_due()
+
+    def _publish_if_due(self) -> None:
+        if self._clock_k >= self.k > self._published_k:
+            self._publish_state()
+
+    def _on_command(self, msg: JointState) -> None:
+        try:
+            k = step_index(msg.header.stamp, self.period)
+            tau = as_vector(msg.effort, N_JOINTS, 'joint_command.effort')
+            check_names(msg, self.joint_names)
+        except MessageError as exc:
+            self._drop(f'joint_command: {exc}')
+            return
+        if self.clock_mode == 'realtime':
+            if k < self._latest_command_k or k > self.k:
+                self._drop(f'joint_command for step {k} out of order (latest {self._latest_command_k}, now {self.k})')
+                return
+            self._latest_command, self._latest_command_k = tau, k
+            return
+        if k != self.k or self._published_k != self.k:
+            self._drop(f'joint_command for step {k}, but the plant is at step {self.k}')
+            return
+        self.plant.step(tau, self.period)
+        self.k += 1
+        self._publish_if_due()
+
+    # --- realtime -------------------------------------------------------------------------------
+    def _on_tick(self) -> None:
+        if self._published_k >= 0:
+            tau = self.plant.tau if self._latest_command is None else self._latest_command
+            self.plant.step(tau, self.period)
+            self.k += 1
+        self._publish_state()
+
+    # --- output ---------------------------------------------------------------------------------
+    def _publish_state(self) -> None:
+        p = self.plant
+        stamp = step_stamp(self.k, self.period)
+        full = JointTrajectory()
+        full.header.stamp = stamp
+        full.joint_names = self.joint_names
+        point = JointTrajectoryPoint()
+        point.positions = float_array(p.q)
+        point.velocities = float_array(p.qd)
+        point.accelerations = float_array(p.measured_acceleration())
+        point.effort = float_array(p.tau)
+        point.time_from_start = Duration()
+        full.points = [point]
+        self._full_pub.publish(full)
+        self._state_pub.publish(joint_state(stamp, self.joint_names, p.q, p.qd, p.tau))
+        self._published_k = self.k
+
+    def _drop(self, reason: str) -> None:
+        self.dropped += 1
+        self.get_logger().warning(f'dropped ({self.dropped} so far): {reason}', throttle_duration_sec=1.0)
+
+
+def main(args: list[str] | None = None) -> int:
+    return run_node(PlantNode, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

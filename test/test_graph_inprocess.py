@@ -1,0 +1,281 @@
+"""The whole node graph in one process, on one executor, against the headless loop.
+
+In the style of rclpy's own tests: a fresh rclpy ``Context`` per test, an explicit
+``SingleThreadedExecutor`` holding every node (lockstep coordinator, both plants, the wrist sensor,
+the leader and follower controllers and a small recorder), nodes configured through
+``parameter_overrides``. ROS traffic stays on this host (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``)
+in a per-process domain, both set before rclpy is imported.
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+os.environ.setdefault('ROS_DOMAIN_ID', str(100 + os.getpid() % 100))
+
+import time
+
+import numpy as np
+import pytest
+import rclpy
+from arm_sim.clock_node import LockstepClock
+from arm_sim.plant_node import PlantNode
+from arm_sim.ros_common import COMMAND_QOS, STATE_QOS, STATUS_QOS, TARGET_QOS, ParameterError, step_index
+from geometry_msgs.msg import WrenchStamped
+from hybrid_follower.follower_node import STATUS_LAYOUT, FollowerNode
+from hybrid_follower.headless import TIMESERIES_COLUMNS, HeadlessSimulation
+from hybrid_follower.scenario import load_scenario, resolve_scenario_path
+from hybrid_leader.leader_node import LeaderNode
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+from wall_sensor.sensor_node import WallSensorNode
+
+SCENARIO = 'circle_step'
+STEPS = 300  # 3 s at 100 Hz
+TOLERANCE = 1e-9  # graph vs headless, per step; the design makes them bit-identical (checked and reported below)
+SPIN_DEADLINE_S = 120.0
+
+COL = {name: i for i, name in enumerate(TIMESERIES_COLUMNS)}
+Q = slice(COL['q1'], COL['q6'] + 1)
+QD = slice(COL['qd1'], COL['qd6'] + 1)
+TAU = slice(COL['tau1'], COL['tau6'] + 1)
+QL = slice(COL['ql1'], COL['ql6'] + 1)
+QDL = slice(COL['qdl1'], COL['qdl6'] + 1)
+
+
+@pytest.fixture
+def context():
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    try:
+        yield ctx
+    finally:
+        ctx.try_shutdown()
+
+
+class Recorder(Node):
+    """Collects every state and command of both arms, keyed by step (duplicates kept, to count them)."""
+
+    def __init__(self, period: float, **kwargs) -> None:
+        super().__init__('recorder', **kwargs)
+        self.period = period
+        self.states: dict[str, dict[int, list[JointState]]] = {'leader': {}, 'follower': {}}
+        self.commands: dict[str, dict[int, list[JointState]]] = {'leader': {}, 'follower': {}}
+        self.status: list[np.ndarray] = []
+        self._subs = []
+        for arm in ('leader', 'follower'):
+            self._subs.append(self.create_subscription(
+                JointState, f'/{arm}/joint_states', lambda m, a=arm: self._keep(self.states[a], m), STATE_QOS))
+            self._subs.append(self.create_subscription(
+                JointState, f'/{arm}/joint_command', lambda m, a=arm: self._keep(self.commands[a], m), COMMAND_QOS))
+        self._subs.append(self.create_subscription(
+            Float64MultiArray, '/follower/status', lambda m: self.status.append(np.array(m.data)), STATUS_QOS))
+
+    def _keep(self, store: dict[int, list[JointState]], msg: JointState) -> None:
+        store.setdefault(step_index(msg.header.stamp, self.period), []).append(msg)
+
+    def complete(self, steps: int) -> bool:
+        return len(self.status) >= steps and all(
+            all(k in d for k in range(steps)) for d in (*self.states.values(), *self.commands.values()))
+
+
+def build_graph(ctx, steps: int, scenario_file: str, period: float):
+    common = {'context': ctx}
+    scenario_param = Parameter('scenario_file', value=scenario_file)
+    clock = LockstepClock(**common, parameter_overrides=[
+        Parameter('period', value=period), Parameter('steps', value=steps),
+        Parameter('plants', value=['leader', 'follower']), Parameter('expected_clock_subscribers', value=2),
+        Parameter('step_timeout_s', value=20.0)])
+    leader_plant = PlantNode(**common, namespace='leader', parameter_overrides=[
+        scenario_param, Parameter('arm', value='leader'), Parameter('clock_mode', value='lockstep')])
+    follower_plant = PlantNode(**common, namespace='follower', parameter_overrides=[
+        scenario_param, Parameter('arm', value='follower'), Parameter('clock_mode', value='lockstep')])
+    sensor = WallSensorNode(**common, namespace='follower', parameter_overrides=[scenario_param])
+    leader = LeaderNode(**common, namespace='leader', parameter_overrides=[scenario_param])
+    follower = FollowerNode(**common, parameter_overrides=[
+        scenario_param, Parameter('leader_acceleration', value='measured')])
+    recorder = Recorder(period, **common)
+    return clock, [leader_plant, follower_plant, sensor, leader, follower], recorder
+
+
+def stack(messages: dict[int, list[JointState]], field: str, steps: int) -> np.ndarray:
+    return np.array([np.asarray(getattr(messages[k][0], field)) for k in range(steps)])
+
+
+def test_lockstep_graph_matches_headless(context):
+    scenario = load_scenario(SCENARIO)
+    expected = HeadlessSimulation(scenario).run(STEPS)
+    period = scenario.control_period
+    clock, nodes, recorder = build_graph(context, STEPS, str(resolve_scenario_path(SCENARIO)), period)
+    follower = nodes[-1]
+    executor = SingleThreadedExecutor(context=context)
+    for node in (clock, *nodes, recorder):
+        executor.add_node(node)
+    try:
+        start = time.monotonic()
+        deadline = start + SPIN_DEADLINE_S
+        while not clock.done and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.1)
+        wall = time.monotonic() - start
+        # The recorder may still have the last command of step STEPS-1 queued.
+        drain = time.monotonic() + 5.0
+        while not recorder.complete(STEPS) and time.monotonic() < drain:
+            executor.spin_once(timeout_sec=0.05)
+
+        assert clock.done, f'lockstep did not finish within {SPIN_DEADLINE_S} s (at step {clock.k})'
+        assert clock.failed is None, clock.failed
+        assert recorder.complete(STEPS)
+        print(f'\n{STEPS} lockstep steps ({STEPS * period:.2f} s simulated): {clock.wall_time_s:.2f} s from t_0 to '
+              f'done, {wall:.2f} s including start-up')
+
+        # Every state published once per step, every command answered its own step exactly once.
+        for arm in ('leader', 'follower'):
+            for k in range(STEPS):
+                states, commands = recorder.states[arm][k], recorder.commands[arm][k]
+                assert len(states) == 1, f'{arm} state for step {k} published {len(states)}x'
+                assert len(commands) == 1, f'{arm} command for step {k} sent {len(commands)}x'
+                assert commands[0].header.stamp == states[0].header.stamp
+            assert list(recorder.commands[arm][0][0].name) == [f'{arm}_joint_{i}' for i in range(1, 7)]
+
+        # The graph reproduces the headless loop.
+        diffs = {
+            'follower q': stack(recorder.states['follower'], 'position', STEPS) - expected[:, Q],
+            'follower qd': stack(recorder.states['follower'], 'velocity', STEPS) - expected[:, QD],
+            'follower tau': stack(recorder.commands['follower'], 'effort', STEPS) - expected[:, TAU],
+            'leader q': stack(recorder.states['leader'], 'position', STEPS) - expected[:, QL],
+            'leader qd': stack(recorder.states['leader'], 'velocity', STEPS) - expected[:, QDL],
+        }
+        worst = {name: float(np.max(np.abs(d))) for name, d in diffs.items()}
+        print('max |graph - headless|:', {n: f'{v:.3g}' for n, v in worst.items()},
+              '(bit-identical)' if not any(worst.values()) else '')
+        for name, value in worst.items():
+            assert value <= TOLERANCE, f'{name} differs from headless by {value:.3g} (tolerance {TOLERANCE:g})'
+
+        # Nothing dropped anywhere, one status per step with the documented layout.
+        drops = {n.get_fully_qualified_name(): n.dropped for n in nodes}
+        assert not any(drops.values()), drops
+        assert follower.last_k >= STEPS - 1 and follower.faults == 0
+        assert len(recorder.status) >= STEPS
+        assert all(s.shape == (len(STATUS_LAYOUT),) for s in recorder.status)
+        last = recorder.status[STEPS - 1]
+        assert last[STATUS_LAYOUT.index('stamp_s')] == pytest.approx((STEPS - 1) * period)
+        assert last[STATUS_LAYOUT.index('dropped')] == 0
+        assert last[STATUS_LAYOUT.index('saturated')] == follower.saturated
+    finally:
+        executor.shutdown()
+        for node in (clock, *nodes, recorder):
+            node.destroy_node()
+
+
+def test_follower_runtime_parameters_validated(context):
+    node = FollowerNode(context=context, parameter_overrides=[Parameter('scenario_file', value=SCENARIO)])
+    try:
+        gains_before = node.controller.config.gains.K_pp.copy()
+
+        bad = node.set_parameters([Parameter('selection_force', value=[0, 2, 0, 0, 0, 0])])[0]
+        assert not bad.successful and 'selection_force' in bad.reason
+        bad = node.set_parameters([Parameter('K_pp', value=[-400.0, 400.0, 400.0, 100.0, 100.0, 100.0])])[0]
+        assert not bad.successful and 'K_pp' in bad.reason
+        bad = node.set_parameters([Parameter('K_fd', value=[40.0, 40.0])])[0]
+        assert not bad.successful and 'K_fd' in bad.reason
+        assert not node.set_parameters([Parameter('scenario_file', value='const_step')])[0].successful  # read-only
+
+        # Atomic: one valid and one invalid value -> neither is applied.
+        both = node.set_parameters_atomically([
+            Parameter('K_pd', value=[1.0] * 6), Parameter('K_fp', value=[0.0] * 6)])
+        assert not both.successful and 'K_fp' in both.reason
+        assert list(node.get_parameter('K_pd').value) == [40.0, 40.0, 40.0, 20.0, 20.0, 20.0]
+        np.testing.assert_array_equal(node.controller.config.gains.K_pp, gains_before)
+
+        bad = node.set_parameters([Parameter('K_pd', value='fast')])[0]
+        assert not bad.successful and 'K_pd' in bad.reason
+
+        good = node.set_parameters([Parameter('selection_force', value=[0, 1, 1, 0, 0, 0]),
+                                    Parameter('K_pp', value=[500.0] * 6),
+                                    Parameter('K_fd', value=[30, 30, 30, 5, 5, 5])])  # integers accepted for gains
+        assert all(r.successful for r in good), [r.reason for r in good]
+        np.testing.assert_array_equal(node.controller.config.selection_force, [0, 1, 1, 0, 0, 0])
+        np.testing.assert_array_equal(node.controller.config.gains.K_pp, [500.0] * 6)
+        np.testing.assert_array_equal(node.controller.config.gains.K_fd, [30.0, 30.0, 30.0, 5.0, 5.0, 5.0])
+    finally:
+        node.destroy_node()
+
+
+def test_follower_target_wrench_override(context):
+    node = FollowerNode(context=context, parameter_overrides=[Parameter('scenario_file', value=SCENARIO)])
+    operator = rclpy.create_node('operator', context=context)
+    publisher = operator.create_publisher(WrenchStamped, '/follower/target_wrench', TARGET_QOS)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    executor.add_node(operator)
+
+    def send(force, frame='world', until=lambda: True):
+        msg = WrenchStamped()
+        msg.header.frame_id = frame
+        msg.wrench.force.x, msg.wrench.force.y, msg.wrench.force.z = force
+        deadline = time.monotonic() + 10.0
+        while time.monotonic() < deadline:  # volatile topic: resend until the node has reacted
+            publisher.publish(msg)
+            executor.spin_once(timeout_sec=0.05)
+            if until():
+                return
+        raise AssertionError(f'follower did not react to target_wrench {force} in {frame!r}')
+
+    try:
+        send((0.0, 15.0, 0.0), until=lambda: node.force_override is not None)
+        np.testing.assert_array_equal(node.force_override, [0.0, 15.0, 0.0])
+        send((0.0, 99.0, 0.0), frame='follower_ft_sensor', until=lambda: node.dropped > 0)  # not the world frame
+        np.testing.assert_array_equal(node.force_override, [0.0, 15.0, 0.0])
+        send((float('nan'),) * 3, until=lambda: node.force_override is None)  # all NaN clears the override
+    finally:
+        executor.shutdown()
+        operator.destroy_node()
+        node.destroy_node()
+
+
+def test_nodes_refuse_to_start_with_bad_parameters(context):
+    with pytest.raises(ParameterError, match="'K_pp'"):
+        FollowerNode(context=context, parameter_overrides=[
+            Parameter('scenario_file', value=SCENARIO), Parameter('K_pp', value=[-1.0] * 6)])
+    with pytest.raises(ParameterError, match="'leader_acceleration'"):
+        FollowerNode(context=context, parameter_overrides=[
+            Parameter('scenario_file', value=SCENARIO), Parameter('leader_acceleration', value='guessed')])
+    with pytest.raises(ParameterError, match="'arm'"):
+        PlantNode(context=context, parameter_overrides=[
+            Parameter('scenario_file', value=SCENARIO), Parameter('arm', value='middle')])
+    with pytest.raises(ParameterError, match="'scenario_file'"):
+        WallSensorNode(context=context)
+    with pytest.raises(ParameterError, match="'steps'"):
+        LockstepClock(context=context, parameter_overrides=[Parameter('steps', value=0)])
+
+
+def test_realtime_graph_runs(context):
+    """Smoke test of clock_mode realtime: both plants tick on the wall clock, the controllers keep up."""
+    scenario_param = Parameter('scenario_file', value=SCENARIO)
+    realtime = Parameter('clock_mode', value='realtime')
+    nodes = [PlantNode(context=context, namespace='leader', parameter_overrides=[scenario_param, realtime]),
+             PlantNode(context=context, namespace='follower', parameter_overrides=[scenario_param, realtime]),
+             WallSensorNode(context=context, namespace='follower', parameter_overrides=[scenario_param]),
+             LeaderNode(context=context, namespace='leader', parameter_overrides=[scenario_param]),
+             FollowerNode(context=context, parameter_overrides=[scenario_param, realtime])]
+    leader_plant, follower_plant, _, leader, follower = nodes
+    executor = SingleThreadedExecutor(context=context)
+    for node in nodes:
+        executor.add_node(node)
+    try:
+        start = time.monotonic()
+        while time.monotonic() - start < 1.0:
+            executor.spin_once(timeout_sec=0.05)
+        # ~100 ticks in 1 s; loose bounds, this is wall-clock timing on a possibly busy machine.
+        assert 50 <= leader_plant.k <= 110 and 50 <= follower_plant.k <= 110, (leader_plant.k, follower_plant.k)
+        assert leader.last_k >= leader_plant.k - 5 and follower.last_k >= follower_plant.k - 5
+        assert follower.faults == 0
+        assert np.all(np.isfinite(follower_plant.plant.q))
+    finally:
+        executor.shutdown()
+        for node in nodes:
+            node.destroy_node()
