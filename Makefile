@@ -6,7 +6,7 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed-stamp
 PACKAGES := src/arm_sim src/wall_sensor src/hybrid_leader src/hybrid_follower
 SCENARIO ?= circle_step
-MODE ?= headless
+MODE ?=
 ARGS ?=
 
 # Keep ROS 2 traffic on this host; every recipe gets its own domain unless the caller set one.

@@ -25,6 +25,7 @@ from arm_sim.config import ConfigError
 from arm_sim.ik import UnreachablePoseError
 from arm_sim.plant import PlantDivergedError
 from hybrid_follower.analysis import compute_metrics, write_run_outputs
+from hybrid_follower.graph_runner import GraphRunError
 from hybrid_follower.headless import HeadlessSimulation
 from hybrid_follower.scenario import Scenario, load_scenario, scenario_names
 
@@ -45,6 +46,11 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
                    help='output folder (default runs/<scenario>-<timestamp>; with --all, a parent folder)')
     p.add_argument('--all', action='store_true', help='run every scenario of config/scenarios/ and write a summary')
     p.add_argument('--no-plots', action='store_true', help='skip the PNG figures')
+    p.add_argument('--followers', type=int, default=1,
+                   help='graph modes: number of followers driven by the one leader, each with its own plant, wall, '
+                        "sensor and controller in namespaces follower_1..N (default 1: namespace 'follower')")
+    p.add_argument('--domain-id', type=int, default=None,
+                   help='ROS_DOMAIN_ID for the run (default: derived from the process id, printed at start)')
     return p.parse_args(argv)
 
 
@@ -70,15 +76,23 @@ def run_headless(scenario: Scenario, out_dir: Path, plots: bool) -> dict:
     return metrics
 
 
-def run_one(name: str, mode: str, duration: float | None, out_dir: Path, plots: bool) -> dict:
+def run_one(name: str, mode: str, duration: float | None, out_dir: Path, plots: bool, followers: int = 1,
+            domain_id: int | None = None) -> dict:
     scenario = load_scenario(name)
     if duration is not None:
         scenario = scenario.with_duration(duration)
     check_writable(out_dir)
+    if mode != 'headless' and (out_dir / 'bag').exists():
+        raise ConfigError(f'{out_dir / "bag"} exists already: choose another --out folder')
     if mode == 'headless':
         return run_headless(scenario, out_dir, plots)
+    from arm_sim.model import ArmModel
     from hybrid_follower.graph_runner import run_graph  # the multi-process node graph
-    return run_graph(scenario, out_dir, mode=mode, plots=plots)
+    from hybrid_follower.headless import initial_states
+    initial_states(ArmModel(scenario.robot), scenario)  # an unreachable X(0) fails here, before any process starts
+    if followers < 1:
+        raise ConfigError(f'--followers: expected an integer >= 1, got {followers}')
+    return run_graph(scenario, out_dir, mode=mode, plots=plots, followers=followers, domain_id=domain_id)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -94,9 +108,13 @@ def main(argv: list[str] | None = None) -> int:
         else:
             out = args.out or ROOT / 'runs' / f'{label}-{stamp}'
         try:
-            metrics = run_one(name, args.mode, args.duration, out, not args.no_plots)
+            metrics = run_one(name, args.mode, args.duration, out, not args.no_plots, args.followers, args.domain_id)
         except (ConfigError, UnreachablePoseError) as exc:
             print(f'error: {exc}', file=sys.stderr)
+            failed.append(label)
+            continue
+        except GraphRunError as exc:
+            print(f'error: scenario {label}: {exc}', file=sys.stderr)
             failed.append(label)
             continue
         except PlantDivergedError as exc:

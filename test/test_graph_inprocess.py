@@ -259,14 +259,23 @@ def test_realtime_graph_runs(context):
     realtime = Parameter('clock_mode', value='realtime')
     nodes = [PlantNode(context=context, namespace='leader', parameter_overrides=[scenario_param, realtime]),
              PlantNode(context=context, namespace='follower', parameter_overrides=[scenario_param, realtime]),
-             WallSensorNode(context=context, namespace='follower', parameter_overrides=[scenario_param]),
-             LeaderNode(context=context, namespace='leader', parameter_overrides=[scenario_param]),
-             FollowerNode(context=context, parameter_overrides=[scenario_param, realtime])]
-    leader_plant, follower_plant, _, leader, follower = nodes
+             WallSensorNode(context=context, namespace='follower', parameter_overrides=[scenario_param, realtime]),
+             LeaderNode(context=context, namespace='leader', parameter_overrides=[scenario_param, realtime]),
+             FollowerNode(context=context, parameter_overrides=[scenario_param, realtime]),
+             # the common start signal: t_0 once every plant and controller is matched
+             LockstepClock(context=context, parameter_overrides=[
+                 Parameter('period', value=0.01), Parameter('steps', value=1),
+                 Parameter('plants', value=['leader', 'follower']),
+                 Parameter('expected_clock_subscribers', value=2), Parameter('start_only', value=True)])]
+    leader_plant, follower_plant, _, leader, follower, clock = nodes
     executor = SingleThreadedExecutor(context=context)
     for node in nodes:
         executor.add_node(node)
     try:
+        deadline = time.monotonic() + 30.0
+        while not clock.done and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.05)
+        assert clock.done and not clock.failed
         start = time.monotonic()
         while time.monotonic() - start < 1.0:
             executor.spin_once(timeout_sec=0.05)

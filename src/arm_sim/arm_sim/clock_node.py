@@ -11,6 +11,8 @@ Parameters (read-only, validated at start-up)
                                          (at least one per plant; more if other nodes use sim time)
     ``startup_timeout_s`` (double)       fail if the graph is not ready within this wall time (0 = never)
     ``step_timeout_s`` (double)          fail if one step does not complete within this wall time (0 = never)
+    ``start_only`` (bool)                realtime runs: publish t_0 once the graph is ready (the common
+                                         start signal of the plants' wall-clock timers), then finish
 
 Protocol (see also :mod:`arm_sim.plant_node`)
     Start-up: a wall-clock timer polls, without blind sleeps, until ``/clock`` has at least
@@ -64,6 +66,8 @@ class LockstepClock(Node):
             self, 'expected_clock_subscribers', 2, 'Matched /clock subscriptions to wait for before t_0')
         self.startup_timeout = declare(self, 'startup_timeout_s', 60.0, 'Fail if the graph is not ready in this time')
         self.step_timeout = declare(self, 'step_timeout_s', 10.0, 'Fail if one step takes longer than this (wall)')
+        self.start_only = declare(self, 'start_only', False,
+                                  'Realtime: publish t_0 when ready (start signal), then finish')
         require(isinstance(self.period, float), 'period', f'expected a double, got {self.period!r}')
         try:
             period_ns(self.period)
@@ -121,6 +125,9 @@ class LockstepClock(Node):
                 self._started = self._last_progress = now
                 self.get_logger().info('graph ready: publishing t_0')
                 self._publish_clock(0)
+                if self.start_only:
+                    self.done = True
+                    self.wall_time_s = 0.0
             elif self.startup_timeout and now - self._created > self.startup_timeout:
                 self._fail(f'graph not ready after {self.startup_timeout} s: ' + '; '.join(missing))
             return

@@ -11,6 +11,7 @@ Parameters (read-only, validated at start-up; a bad value names the parameter an
                                 The follower has the scenario's wall, the leader none.
     ``joint_name_prefix``       joint names are ``<prefix>1..6``; '' (default) = '<arm>_joint_'
     ``clock_mode`` (string)     'lockstep' (default) or 'realtime'
+    ``steps`` (int)             realtime only: exit 0 after this many periods (0, default: run until stopped)
 
 Topics (relative, i.e. in the node's namespace)
     sub ``joint_command``    sensor_msgs/JointState: ``effort`` = joint torque [N m], ``header.stamp`` =
@@ -43,10 +44,15 @@ Lockstep protocol (deterministic; the coordinator is :mod:`arm_sim.clock_node`)
     the message interleaving, which is what makes the graph bit-identical to the headless loop.
 
 Realtime (``clock_mode: realtime``)
-    A wall-clock timer at 1/T. The first tick publishes state t_0; every later tick integrates one
-    period with the latest command held (zero-order hold; before any command the initial hold
-    torque), then publishes the new state. Stamps are still k T from the plant's start. Commands
-    older than the latest applied one, or stamped in the future, are dropped and counted.
+    A wall-clock timer at 1/T, started by the first ``/clock`` message: the coordinator
+    (``start_only``) publishes t_0 once the whole graph is matched, so every plant starts at the
+    same instant (no blind sleep). The first tick publishes state t_0; every later tick
+    integrates the period [t_k, t_k+1] with the commands applied *as they arrived* (zero-order
+    hold): the previous torque until the wall-clock instant the command for step k arrived, that
+    command from then on (before any command: the initial hold torque). The plant therefore sees
+    the real state -> command latency, not a whole extra period. Stamps are still k T from the
+    plant's start. Commands older than the latest applied one, or stamped in the future, are
+    dropped and counted.
 
 Dependency note: the scenario schema (``load_scenario``) and the initial-state solver
 (``initial_states``, which needs the leader's trajectory) live in ``hybrid_follower``, so this node
@@ -55,6 +61,8 @@ declare it.
 """
 
 from __future__ import annotations
+
+import time
 
 import numpy as np
 from builtin_interfaces.msg import Duration
@@ -80,6 +88,7 @@ from arm_sim.ros_common import (
     declare,
     float_array,
     joint_state,
+    latest_only,
     require,
     run_node,
     step_index,
@@ -103,6 +112,11 @@ class PlantNode(Node):
         arm = declare(self, 'arm', '', "'leader' or 'follower' ('' = last part of the namespace)")
         prefix = declare(self, 'joint_name_prefix', '', "Joint names are <prefix>1..6 ('' = '<arm>_joint_')")
         clock_mode = declare(self, 'clock_mode', 'lockstep', "'lockstep' (advance on /clock + command) or 'realtime'")
+        self.realtime_steps = declare(self, 'steps', 0,
+                                      'realtime: stop after this many periods (0 = run until stopped)')
+        require(isinstance(self.realtime_steps, int) and self.realtime_steps >= 0, 'steps',
+                f'expected an integer >= 0, got {self.realtime_steps!r}')
+        self.finished = False
         arm = arm or self.get_namespace().rstrip('/').rsplit('/', 1)[-1]
         require(arm in ARMS, 'arm',
                 f'expected one of {list(ARMS)}, got {arm!r} (set it, or run in namespace /leader or /follower)')
@@ -128,18 +142,27 @@ class PlantNode(Node):
         self._clock_k = -1  # latest step announced on /clock
         self._latest_command: np.ndarray | None = None  # realtime zero-order hold
         self._latest_command_k = -1
+        self._pending_offset: float | None = None  # realtime: arrival of the new command after state t_k [s]
+        self._published_at = 0.0
 
         self._state_pub = self.create_publisher(JointState, 'joint_states', STATE_QOS)
         self._full_pub = self.create_publisher(JointTrajectory, 'joint_state_full', STATE_QOS)
-        self._command_sub = self.create_subscription(JointState, 'joint_command', self._on_command, COMMAND_QOS)
-        if clock_mode == 'lockstep':
-            self._clock_sub = self.create_subscription(Clock, CLOCK_TOPIC, self._on_clock, CLOCK_QOS)
-        else:
-            self._timer = self.create_timer(self.period, self._on_tick)
+        self._command_sub = self.create_subscription(
+            JointState, 'joint_command', self._on_command,
+            COMMAND_QOS if clock_mode == 'lockstep' else latest_only(COMMAND_QOS))
+        self._clock_sub = self.create_subscription(Clock, CLOCK_TOPIC, self._on_clock, CLOCK_QOS)
+        self._timer = None
         self.get_logger().info(f'{arm} plant ready ({clock_mode}, T = {self.period} s, joints {self.joint_names[0]}..)')
 
     # --- lockstep -------------------------------------------------------------------------------
     def _on_clock(self, msg: Clock) -> None:
+        if self.clock_mode == 'realtime':
+            # The coordinator's t_0 (sent once the whole graph is matched) starts every plant's timer
+            # at the same instant, so leader and follower stamps refer to the same wall time.
+            if self._timer is None:
+                self._timer = self.create_timer(self.period, self._on_tick)
+                self._on_tick()
+            return
         try:
             k = step_index(msg.clock, self.period)
         except MessageError as exc:
@@ -164,6 +187,8 @@ class PlantNode(Node):
             if k < self._latest_command_k or k > self.k:
                 self._drop(f'joint_command for step {k} out of order (latest {self._latest_command_k}, now {self.k})')
                 return
+            if self._latest_command_k < k == self.k:
+                self._pending_offset = time.monotonic() - self._published_at
             self._latest_command, self._latest_command_k = tau, k
             return
         if k != self.k or self._published_k != self.k:
@@ -176,10 +201,26 @@ class PlantNode(Node):
     # --- realtime -------------------------------------------------------------------------------
     def _on_tick(self) -> None:
         if self._published_k >= 0:
-            tau = self.plant.tau if self._latest_command is None else self._latest_command
-            self.plant.step(tau, self.period)
+            held = self.plant.tau
+            new = self._latest_command
+            offset = self._pending_offset
+            if new is None:
+                self.plant.step(held, self.period)
+            elif offset is None:
+                self.plant.step(new, self.period)  # no command for this step: keep holding the latest
+            else:
+                before = min(max(offset, 0.0), self.period)
+                if before > 0.0:
+                    self.plant.step(held, before)
+                if before < self.period:
+                    self.plant.step(new, self.period - before)
+            self._pending_offset = None
             self.k += 1
         self._publish_state()
+        if self.realtime_steps and self.k >= self.realtime_steps:
+            self._timer.cancel()
+            self.finished = True
+            self.get_logger().info(f'realtime run done after {self.k} periods')
 
     # --- output ---------------------------------------------------------------------------------
     def _publish_state(self) -> None:
@@ -198,6 +239,7 @@ class PlantNode(Node):
         self._full_pub.publish(full)
         self._state_pub.publish(joint_state(stamp, self.joint_names, p.q, p.qd, p.tau))
         self._published_k = self.k
+        self._published_at = time.monotonic()
 
     def _drop(self, reason: str) -> None:
         self.dropped += 1
@@ -205,7 +247,7 @@ class PlantNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    return run_node(PlantNode, args)
+    return run_node(PlantNode, args, done=lambda node: node.finished)
 
 
 if __name__ == '__main__':

@@ -79,6 +79,17 @@ TARGET_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=R
 CLOCK_TOPIC = '/clock'
 
 
+def latest_only(profile: QoSProfile) -> QoSProfile:
+    """``profile`` with history depth 1, for subscriptions in realtime mode.
+
+    In realtime a controller must act on the newest state, never work through a backlog of stale
+    ones (a queue of 10 would add up to 100 ms of delay after a hiccup). Depth does not affect QoS
+    compatibility, so these readers still match the graph's writers.
+    """
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=profile.reliability,
+                      durability=profile.durability)
+
+
 class ParameterError(ValueError):
     """A node parameter is invalid at start-up; the message starts with the parameter's name."""
 

@@ -128,3 +128,43 @@ def loop_wall_time(bag: Path) -> float | None:
     if first is None or last is None or last <= first:
         return None
     return (last - first) * 1e-9
+
+
+def realtime_timing(bag: Path, namespaces: list[str], period: float) -> dict[str, float | int]:
+    """Loop timing of a realtime run, from the recorder's receive times.
+
+    * period jitter: |Δt - T| between consecutive ``joint_states`` of each plant (p50, p99, max);
+    * state -> command latency: receive time of ``joint_command`` stamped t_k minus that of
+      ``joint_states`` stamped t_k (controller + two middleware hops; p50, p99);
+    * missed cycles: gaps between consecutive states longer than 1.5 T.
+    Both ends of every difference are measured by the same clock in the same process.
+    """
+    store = get_typestore(Stores.ROS2_JAZZY)
+    received: dict[str, dict[int, int]] = defaultdict(dict)
+    topics = [f'/{ns}/{t}' for ns in namespaces for t in ('joint_states', 'joint_command')]
+    with Reader(bag) as reader:
+        conns = [c for c in reader.connections if c.topic in topics]
+        for conn, ts, raw in reader.messages(connections=conns):
+            msg = store.deserialize_cdr(raw, conn.msgtype)
+            received[conn.topic].setdefault(_stamp_ns(msg.header), ts)
+    jitter, latency, missed = [], [], 0
+    for ns in namespaces:
+        states = received.get(f'/{ns}/joint_states', {})
+        arrivals = np.array(sorted(states.values()), dtype=float) * 1e-9
+        if len(arrivals) > 1:
+            d = np.diff(arrivals)
+            jitter.extend(np.abs(d - period))
+            missed += int(np.sum(d > 1.5 * period))
+        commands = received.get(f'/{ns}/joint_command', {})
+        latency.extend((commands[s] - states[s]) * 1e-9 for s in commands if s in states)
+    jitter_ms = np.array(jitter) * 1e3
+    latency_ms = np.array(latency) * 1e3
+    cycles = sum(len(received.get(f'/{ns}/joint_states', {})) for ns in namespaces)
+    out: dict[str, float | int] = {'missed_cycles': missed, 'cycles': int(cycles)}
+    if jitter_ms.size:
+        out.update(jitter_p50_ms=float(np.percentile(jitter_ms, 50)), jitter_p99_ms=float(np.percentile(jitter_ms, 99)),
+                   jitter_max_ms=float(jitter_ms.max()))
+    if latency_ms.size:
+        out.update(latency_p50_ms=float(np.percentile(latency_ms, 50)),
+                   latency_p99_ms=float(np.percentile(latency_ms, 99)), latency_max_ms=float(latency_ms.max()))
+    return out

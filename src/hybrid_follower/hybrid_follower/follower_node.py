@@ -83,6 +83,7 @@ from arm_sim.ros_common import (
     declare,
     float_array,
     joint_state,
+    latest_only,
     require,
     run_node,
     step_index,
@@ -195,15 +196,17 @@ class FollowerNode(Node):
         self._previous_leader: tuple[int, np.ndarray] | None = None
 
         fns, lns = '/' + fns.strip('/'), '/' + lns.strip('/')
+        state_qos = STATE_QOS if clock_mode == 'lockstep' else latest_only(STATE_QOS)
+        sensor_qos = SENSOR_QOS if clock_mode == 'lockstep' else latest_only(SENSOR_QOS)
         self._subs = [
-            self.create_subscription(JointState, f'{lns}/joint_states', self._on_leader_state, STATE_QOS),
-            self.create_subscription(JointState, f'{fns}/joint_states', self._on_follower_state, STATE_QOS),
-            self.create_subscription(WrenchStamped, f'{fns}/wrench', self._on_wrench, SENSOR_QOS),
+            self.create_subscription(JointState, f'{lns}/joint_states', self._on_leader_state, state_qos),
+            self.create_subscription(JointState, f'{fns}/joint_states', self._on_follower_state, state_qos),
+            self.create_subscription(WrenchStamped, f'{fns}/wrench', self._on_wrench, sensor_qos),
             self.create_subscription(WrenchStamped, f'{fns}/target_wrench', self._on_target, TARGET_QOS),
         ]
         if self.measured_acceleration:
             self._subs.append(self.create_subscription(
-                JointTrajectory, f'{lns}/joint_state_full', self._on_leader_full, STATE_QOS))
+                JointTrajectory, f'{lns}/joint_state_full', self._on_leader_full, state_qos))
         self._status_pub = self.create_publisher(Float64MultiArray, f'{fns}/status', STATUS_QOS)
         # Created last: the lockstep clock takes a matched command publisher as 'controller is up'.
         self._command_pub = self.create_publisher(JointState, f'{fns}/joint_command', COMMAND_QOS)

@@ -86,27 +86,32 @@ def graph_processes(scenario_file: Path, scenario: Scenario, out_dir: Path, mode
     procs = [NodeProcess('recorder', [sys.executable, '-m', 'hybrid_follower.recorder', str(out_dir / 'bag'),
                                       '--followers', *followers, '--info', json.dumps(info)],
                          logs / 'recorder.log')]
+    rt_steps = scenario.steps if mode == 'realtime' else 0
     procs.append(NodeProcess('leader_plant', _ros('arm_sim.plant_node', 'leader',
-                                                  {'scenario_file': sf, 'arm': 'leader', 'clock_mode': mode}),
+                                                  {'scenario_file': sf, 'arm': 'leader', 'clock_mode': mode,
+                                                   'steps': rt_steps}),
                              logs / 'leader_plant.log'))
-    procs.append(NodeProcess('leader_controller', _ros('hybrid_leader.leader_node', 'leader', {'scenario_file': sf}),
+    procs.append(NodeProcess('leader_controller', _ros('hybrid_leader.leader_node', 'leader',
+                                                       {'scenario_file': sf, 'clock_mode': mode}),
                              logs / 'leader_controller.log'))
     for ns in followers:
         procs.append(NodeProcess(f'{ns}_plant', _ros('arm_sim.plant_node', ns,
                                                      {'scenario_file': sf, 'arm': 'follower', 'clock_mode': mode,
-                                                      'joint_name_prefix': f'{ns}_joint_'}),
+                                                      'joint_name_prefix': f'{ns}_joint_', 'steps': rt_steps}),
                                  logs / f'{ns}_plant.log'))
-        procs.append(NodeProcess(f'{ns}_sensor', _ros('wall_sensor.sensor_node', ns, {'scenario_file': sf}),
+        procs.append(NodeProcess(f'{ns}_sensor', _ros('wall_sensor.sensor_node', ns,
+                                                      {'scenario_file': sf, 'clock_mode': mode}),
                                  logs / f'{ns}_sensor.log'))
         procs.append(NodeProcess(f'{ns}_controller', _ros('hybrid_follower.follower_node', ns,
                                                           {'scenario_file': sf, 'follower_namespace': ns,
                                                            'leader_namespace': 'leader', 'clock_mode': mode}),
                                  logs / f'{ns}_controller.log'))
-    if mode == 'lockstep':
-        # Subscribers of /clock: every plant and the recorder.
-        procs.append(NodeProcess('lockstep_clock', _ros('arm_sim.clock_node', None, {
-            'period': scenario.control_period, 'steps': scenario.steps, 'plants': plants,
-            'expected_clock_subscribers': len(plants) + 1}), logs / 'lockstep_clock.log'))
+    # Subscribers of /clock: every plant and the recorder. In realtime the coordinator only sends the
+    # common start signal t_0 once everything is matched.
+    procs.append(NodeProcess('lockstep_clock', _ros('arm_sim.clock_node', None, {
+        'period': scenario.control_period, 'steps': scenario.steps, 'plants': plants,
+        'expected_clock_subscribers': len(plants) + 1, 'start_only': mode == 'realtime'}),
+        logs / 'lockstep_clock.log'))
     return procs
 
 
@@ -122,23 +127,25 @@ class GraphRun:
         for p in self.processes:
             p.start(self.env)
 
-    def wait(self, finished: str | None, duration: float, timeout: float) -> None:
-        """Block until ``finished`` exits 0 (lockstep) or ``duration`` wall seconds pass (realtime)."""
+    def wait(self, finishers: set[str], timeout: float) -> None:
+        """Block until every process named in ``finishers`` has exited 0 (the lockstep clock, or the
+        realtime plants after their steps); any other exit, or a finisher's failure, fails the run."""
         t0 = time.monotonic()
         while True:
+            done = set()
             for p in self.processes:
                 rc = p.returncode()
                 if rc is None:
                     continue
-                if p.name == finished and rc == 0:
-                    return
+                if p.name in finishers and rc == 0:
+                    done.add(p.name)
+                    continue
                 raise GraphRunError(f'node {p.name} exited with status {rc} before the run finished:\n{p.tail()}')
-            elapsed = time.monotonic() - t0
-            if finished is None and elapsed >= duration:
+            if done == finishers:
                 return
-            if elapsed > timeout:
-                raise GraphRunError(f'run timed out after {timeout:.0f} s (lockstep clock did not finish); '
-                                    'see the logs/ folder')
+            if time.monotonic() - t0 > timeout:
+                raise GraphRunError(f'run timed out after {timeout:.0f} s ({sorted(finishers - done)} did not '
+                                    'finish); see the logs/ folder')
             time.sleep(0.05)
 
     def stop(self) -> dict[str, int | None]:
@@ -168,7 +175,7 @@ def run_graph(scenario: Scenario, out_dir: Path, mode: str = 'lockstep', plots: 
               domain_id: int | None = None, timeout: float | None = None) -> dict[str, Any]:
     """Run ``scenario`` through the node graph, record the bag, analyse it; returns the metrics."""
     from hybrid_follower.analysis import compute_metrics, write_run_outputs
-    from hybrid_follower.bag_analysis import loop_wall_time, status_counters, timeseries_from_bag
+    from hybrid_follower.bag_analysis import loop_wall_time, realtime_timing, status_counters, timeseries_from_bag
 
     out_dir.mkdir(parents=True, exist_ok=True)
     scenario_file = out_dir / 'scenario.yaml'
@@ -188,8 +195,10 @@ def run_graph(scenario: Scenario, out_dir: Path, mode: str = 'lockstep', plots: 
     t0 = time.perf_counter()
     try:
         run.start()
-        run.wait('lockstep_clock' if mode == 'lockstep' else None, scenario.duration,
-                 timeout or max(120.0, 20 * scenario.duration))
+        finishers = {'lockstep_clock'}
+        if mode == 'realtime':
+            finishers |= {f'{ns}_plant' for ns in ['leader', *namespaces]}
+        run.wait(finishers, timeout or max(120.0, 20 * scenario.duration))
         wall = time.perf_counter() - t0
     except KeyboardInterrupt:
         run.stop()
@@ -210,6 +219,15 @@ def run_graph(scenario: Scenario, out_dir: Path, mode: str = 'lockstep', plots: 
     metrics = compute_metrics(ts, scenario, mode=mode, wall_time_s=loop if loop else wall, dropped_messages=dropped,
                               saturated_steps=saturated)
     metrics['followers'] = len(namespaces)
+    if len(namespaces) > 1:
+        metrics['per_follower'] = {}
+        for ns in namespaces:
+            m = compute_metrics(timeseries_from_bag(out_dir / 'bag', scenario, ns), scenario, mode=mode,
+                                wall_time_s=metrics['wall_time_s'])
+            metrics['per_follower'][ns] = {k: m[k] for k in ('rms_position_error_m', 'force_error_rms_N',
+                                                             'peak_force_N', 'first_contact_time_s')}
     metrics['total_wall_time_s'] = wall  # including process start-up and discovery
+    if mode == 'realtime':
+        metrics['realtime'] = realtime_timing(out_dir / 'bag', ['leader', *namespaces], scenario.control_period)
     write_run_outputs(ts, scenario, out_dir, metrics, plots=plots)
     return metrics

@@ -144,6 +144,8 @@ def _load_merged(path: Path, depth: int = 0) -> dict[str, Any]:
     if depth > 8:
         raise ConfigError(f'{path}: extends chain too deep (a cycle?)')
     data = load_yaml(path)
+    if isinstance(data.get('robot_file'), str):  # relative to the file that names it
+        data['robot_file'] = str((path.parent / data['robot_file']).resolve())
     base = data.pop('extends', None)
     if base is None:
         return data

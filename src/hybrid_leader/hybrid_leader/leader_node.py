@@ -31,6 +31,7 @@ from arm_sim.ros_common import (
     as_vector,
     declare,
     joint_state,
+    latest_only,
     require,
     run_node,
     step_index,
@@ -50,6 +51,10 @@ class LeaderNode(Node):
     def __init__(self, scenario: Scenario | None = None, node_name: str = 'leader_controller', **kwargs) -> None:
         super().__init__(node_name, **kwargs)
         scenario_file = declare(self, 'scenario_file', '', 'Scenario name (config/scenarios) or scenario file path')
+        clock_mode = declare(self, 'clock_mode', 'lockstep',
+                             "'lockstep' or 'realtime' (realtime: act on the newest input only)")
+        require(clock_mode in ('lockstep', 'realtime'), 'clock_mode',
+                f"expected 'lockstep' or 'realtime', got {clock_mode!r}")
         if scenario is None:
             require(bool(scenario_file), 'scenario_file', 'required (a scenario name or a file path)')
             scenario = load_scenario(scenario_file)
@@ -60,7 +65,8 @@ class LeaderNode(Node):
         self.dropped = 0
         self.saturated = 0
         self.last_k = -1
-        self._sub = self.create_subscription(JointState, 'joint_states', self._on_state, STATE_QOS)
+        self._sub = self.create_subscription(JointState, 'joint_states', self._on_state,
+                                             STATE_QOS if clock_mode == 'lockstep' else latest_only(STATE_QOS))
         self._pub = self.create_publisher(JointState, 'joint_command', COMMAND_QOS)  # last: see clock_node start-up
         self.get_logger().info(f'leader controller ready ({type(scenario.leader.trajectory).__name__} reference)')
 

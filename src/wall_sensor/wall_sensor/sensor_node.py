@@ -33,6 +33,7 @@ from arm_sim.ros_common import (
     MessageError,
     as_vector,
     declare,
+    latest_only,
     require,
     run_node,
     set_wrench,
@@ -52,6 +53,10 @@ class WallSensorNode(Node):
     def __init__(self, scenario: Scenario | None = None, node_name: str = 'wall_sensor', **kwargs) -> None:
         super().__init__(node_name, **kwargs)
         scenario_file = declare(self, 'scenario_file', '', 'Scenario name (config/scenarios) or scenario file path')
+        clock_mode = declare(self, 'clock_mode', 'lockstep',
+                             "'lockstep' or 'realtime' (realtime: act on the newest input only)")
+        require(clock_mode in ('lockstep', 'realtime'), 'clock_mode',
+                f"expected 'lockstep' or 'realtime', got {clock_mode!r}")
         if scenario is None:
             require(bool(scenario_file), 'scenario_file', 'required (a scenario name or a file path)')
             scenario = load_scenario(scenario_file)
@@ -62,7 +67,8 @@ class WallSensorNode(Node):
         self.dropped = 0
         self.last_k = -1
         self._pub = self.create_publisher(WrenchStamped, 'wrench', SENSOR_QOS)
-        self._sub = self.create_subscription(JointState, 'joint_states', self._on_state, STATE_QOS)
+        self._sub = self.create_subscription(JointState, 'joint_states', self._on_state,
+                                             STATE_QOS if clock_mode == 'lockstep' else latest_only(STATE_QOS))
         self.get_logger().info(f'wrist sensor ready (frame {self.frame_id!r})')
 
     def _on_state(self, msg: JointState) -> None:
