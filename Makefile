@@ -13,7 +13,7 @@ ARGS ?=
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 export MPLBACKEND ?= Agg
 
-.PHONY: venv run test lint report clean-venv
+.PHONY: venv run test lint report bench compare clean-venv
 
 venv: $(STAMP)
 
@@ -30,6 +30,12 @@ run: $(STAMP)
 
 test: $(STAMP)
 	$(PY) -m pytest -q test
+
+report: $(STAMP)
+	$(PY) scripts/run_all.py --all
+
+bench: $(STAMP)
+	$(PY) scripts/bench.py --json runs/bench.json
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check src scripts test

@@ -46,6 +46,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
                    help='output folder (default runs/<scenario>-<timestamp>; with --all, a parent folder)')
     p.add_argument('--all', action='store_true', help='run every scenario of config/scenarios/ and write a summary')
     p.add_argument('--no-plots', action='store_true', help='skip the PNG figures')
+    p.add_argument('--report', type=Path, default=None,
+                   help='with --all: where to write index.md (default report/ for lockstep, else inside --out)')
     p.add_argument('--followers', type=int, default=1,
                    help='graph modes: number of followers driven by the one leader, each with its own plant, wall, '
                         "sensor and controller in namespaces follower_1..N (default 1: namespace 'follower')")
@@ -129,6 +131,9 @@ def main(argv: list[str] | None = None) -> int:
         parent = args.out or ROOT / 'runs' / f'all-{stamp}'
         (parent / 'summary.json').write_text(json.dumps(results, indent=2) + '\n')
         print(f'summary: {parent / "summary.json"}')
+        from hybrid_follower.report import REPORT_DIR, write_report
+        report_dir = args.report or (REPORT_DIR if args.mode == 'lockstep' else parent / 'report')
+        print(f'report: {write_report(parent, report_dir)}')
     if failed:
         print(f'failed: {", ".join(failed)}', file=sys.stderr)
         return 1

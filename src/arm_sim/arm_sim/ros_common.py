@@ -7,10 +7,13 @@ the graph must reproduce the headless loop bit for bit, so the data path may not
 
 ``STATE_QOS``, ``COMMAND_QOS``, ``SENSOR_QOS``
     reliable, keep-last 10, **transient-local**. Reliable because a lost state, wrench or command
-    would stall lockstep (nothing is ever re-sent). Depth 10 because at most one or two samples per
-    topic are in flight in lockstep, and in realtime a reader more than 10 periods (100 ms) behind
-    should see fresh data rather than a backlog. Transient-local because discovery between two
-    processes is pairwise: the coordinator seeing every node matched *to itself* does not prove that
+    would stall lockstep (nothing is ever re-sent). Depth ``HISTORY_DEPTH`` (1000 samples = 10 s of
+    sim time) because a reliable KEEP_LAST *writer* only re-sends what is still in its history: the
+    loop's own readers are at most one step behind, but the recorder is outside the loop and may
+    lag by hundreds of steps on a busy machine; with depth 10 it silently lost samples. Realtime
+    controllers read with depth 1 (:func:`latest_only`), so they never work through a backlog.
+    Transient-local because discovery between two processes is pairwise: the coordinator seeing
+    every node matched *to itself* does not prove that
     e.g. the follower controller is already matched to the leader plant when state t_0 goes out; with
     transient-local the late-matched reader still receives it from the writer's history (samples a
     node already processed are ignored by stamp). A transient-local reader is incompatible with a
@@ -52,15 +55,18 @@ from sensor_msgs.msg import JointState
 
 from arm_sim.robot_config import N_JOINTS
 
-STATE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
+HISTORY_DEPTH = 1000
+"""Writer history of the data topics (see the module docstring)."""
+
+STATE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=HISTORY_DEPTH, reliability=ReliabilityPolicy.RELIABLE,
                        durability=DurabilityPolicy.TRANSIENT_LOCAL)
 """``joint_states`` and ``joint_state_full`` (see the module docstring for the reasons)."""
 
-COMMAND_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
+COMMAND_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=HISTORY_DEPTH, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
 """``joint_command``: same guarantees as the state; the coordinator listens here too."""
 
-SENSOR_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
+SENSOR_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=HISTORY_DEPTH, reliability=ReliabilityPolicy.RELIABLE,
                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
 """``wrench`` of the simulated wrist sensor: part of the deterministic loop, so reliable."""
 

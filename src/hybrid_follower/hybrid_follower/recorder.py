@@ -21,7 +21,15 @@ import signal
 import sys
 from pathlib import Path
 
-from arm_sim.ros_common import CLOCK_QOS, COMMAND_QOS, SENSOR_QOS, STATE_QOS, STATUS_QOS, TARGET_QOS
+from arm_sim.ros_common import (
+    CLOCK_QOS,
+    COMMAND_QOS,
+    HISTORY_DEPTH,
+    SENSOR_QOS,
+    STATE_QOS,
+    STATUS_QOS,
+    TARGET_QOS,
+)
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
 from rosbags.rosbag2 import StoragePlugin, Writer
@@ -47,6 +55,12 @@ def graph_topics(followers: list[str], leader: str = 'leader') -> dict[str, tupl
             f'/{ns}/target_wrench': ('geometry_msgs/msg/WrenchStamped', TARGET_QOS),
         })
     return topics
+
+
+def _deep(profile: QoSProfile) -> QoSProfile:
+    """The recorder may lag the loop: keep up to ``HISTORY_DEPTH`` samples per topic queued."""
+    return QoSProfile(history=profile.history, depth=HISTORY_DEPTH, reliability=profile.reliability,
+                      durability=profile.durability)
 
 
 def _ros_class(type_name: str):
@@ -75,7 +89,7 @@ class BagRecorder(Node):
                 self._clock_args = (conn, type_name, qos)
                 continue
             self._subs.append(self.create_subscription(_ros_class(type_name), topic, self._writer_cb(topic, conn),
-                                                       qos, raw=True))
+                                                       _deep(qos), raw=True))
         self._clock_sub = None
         self._ready_timer = self.create_timer(0.05, self._check_ready)
 
