@@ -92,6 +92,7 @@ class ArmModel:
         self.model = model
         self.joint_names = [f'joint_{i + 1}' for i in range(N_JOINTS)]
         self._zero = np.zeros(N_JOINTS)
+        self._lower = np.tril_indices(N_JOINTS, -1)  # crba fills the upper triangle only
 
     def new_data(self) -> pin.Data:
         return self.model.createData()
@@ -122,7 +123,7 @@ class ArmModel:
         oMf = pin.updateFramePlacement(model, data, fid)
         jac = pin.getFrameJacobian(model, data, fid, LWA).copy()
         mass = data.M.copy()
-        mass = np.triu(mass) + np.triu(mass, 1).T
+        mass[self._lower] = mass.T[self._lower]
         # Classical (not spatial) flange acceleration with q̈ = 0 gives J̇ q̇.
         pin.forwardKinematics(model, data, q, qd, self._zero)
         acc = pin.getFrameClassicalAcceleration(model, data, fid, LWA)
