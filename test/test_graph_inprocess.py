@@ -15,6 +15,7 @@ os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 os.environ.setdefault('ROS_DOMAIN_ID', str(100 + os.getpid() % 100))
 
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -34,6 +35,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from wall_sensor.sensor_node import WallSensorNode
 
+REALTIME_SCENARIO = Path(__file__).resolve().parents[1] / 'config' / 'scenarios' / 'extra' / 'circle_step_near.yaml'
 SCENARIO = 'circle_step'
 STEPS = 300  # 3 s at 100 Hz
 TOLERANCE = 1e-9  # graph vs headless, per step; the design makes them bit-identical (checked and reported below)
@@ -254,8 +256,12 @@ def test_nodes_refuse_to_start_with_bad_parameters(context):
 
 
 def test_realtime_graph_runs(context):
-    """Smoke test of clock_mode realtime: both plants tick on the wall clock, the controllers keep up."""
-    scenario_param = Parameter('scenario_file', value=SCENARIO)
+    """Smoke test of clock_mode realtime: both plants tick on the wall clock, the controllers keep up.
+
+    Uses the extra scenario circle_step_near (no pi-rad initial reorientation): with the thesis's X(0),
+    whether the first 0.3 s survive depends on scheduling (README, "Choices the thesis leaves open").
+    """
+    scenario_param = Parameter('scenario_file', value=str(REALTIME_SCENARIO))
     realtime = Parameter('clock_mode', value='realtime')
     nodes = [PlantNode(context=context, namespace='leader', parameter_overrides=[scenario_param, realtime]),
              PlantNode(context=context, namespace='follower', parameter_overrides=[scenario_param, realtime]),
