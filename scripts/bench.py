@@ -1,0 +1,159 @@
+#!/usr/bin/env python3
+"""Benchmarks: cost of one control step, plant step, headless and graph real-time factors.
+
+  python scripts/bench.py [--quick] [--json FILE] [--no-graph] [--realtime-seconds S]
+
+Every timing is a median (and p99) over repeats, and every comparison is a ratio measured side
+by side in this same run (the machine is shared and noisy). No figure here is asserted by a test;
+``--quick`` only shortens the runs (CI checks that the figures are produced and finite).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+os.environ.setdefault('MPLBACKEND', 'Agg')
+
+import numpy as np
+import pinocchio as pin
+from hybrid_follower.headless import HeadlessSimulation
+from hybrid_follower.scenario import load_scenario
+
+
+def timeit(fn, repeats: int) -> dict[str, float]:
+    """Median and p99 of ``fn()`` in microseconds (after a short warm-up)."""
+    for _ in range(min(50, repeats)):
+        fn()
+    samples = np.empty(repeats)
+    clock = time.perf_counter_ns
+    for i in range(repeats):
+        t0 = clock()
+        fn()
+        samples[i] = clock() - t0
+    return {'median': float(np.median(samples) / 1e3), 'p99': float(np.percentile(samples, 99) / 1e3)}
+
+
+def cpu_name() -> str:
+    try:
+        for line in Path('/proc/cpuinfo').read_text().splitlines():
+            if line.startswith('model name'):
+                return line.split(':', 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or 'unknown'
+
+
+def versions() -> dict[str, str]:
+    import importlib.metadata as md
+    out = {'python': platform.python_version()}
+    for dist in ('numpy', 'pin', 'rosbags', 'ros-jazzy-rclpy'):
+        try:
+            out[dist] = md.version(dist)
+        except md.PackageNotFoundError:
+            out[dist] = 'not installed'
+    return out
+
+
+def bench_control(repeats: int) -> dict[str, object]:
+    """One hybrid step, the leader controller, one pinocchio computeAllTerms, one plant step."""
+    sc = load_scenario('circle_step')
+    sim = HeadlessSimulation(sc)
+    sim.run(250)  # a state in contact, moving along the circle
+    fp, lp = sim.follower_plant, sim.leader_plant
+    q, qd = fp.q.copy(), fp.qd.copy()
+    ql, qdl, qddl = lp.q.copy(), lp.qd.copy(), lp.measured_acceleration()
+    wrench = sim.sensor.measure(q, qd)
+    f_d = sc.follower.force_reference.wrench(2.5)
+    model, data = sim.model.model, sim.model.new_data()
+    leader = sim.observer.motion(ql, qdl, qddl)
+
+    def control_step():
+        motion = sim.observer.motion(ql, qdl, qddl)
+        sim.controller.compute(q, qd, motion, wrench, f_d, wrench_frame='sensor')
+
+    def plant_step():
+        fp.q, fp.qd = q.copy(), qd.copy()
+        fp.step(fp.tau, sc.control_period)
+
+    results = {
+        'pinocchio_all_terms_us': timeit(lambda: pin.computeAllTerms(model, data, q, qd), repeats),
+        'control_step_us': timeit(control_step, repeats),
+        'follower_law_only_us': timeit(lambda: sim.controller.compute(q, qd, leader, wrench, f_d, 'sensor'), repeats),
+        'leader_observer_us': timeit(lambda: sim.observer.motion(ql, qdl, qddl), repeats),
+        'leader_controller_us': timeit(lambda: sim.leader_controller.compute(2.5, ql, qdl), repeats),
+        'plant_step_us': timeit(plant_step, max(200, repeats // 5)),
+        'plant_substeps': sc.plant.substeps,
+    }
+    base = results['pinocchio_all_terms_us']['median']
+    results['control_step_ratio'] = results['control_step_us']['median'] / base
+    results['leader_controller_ratio'] = results['leader_controller_us']['median'] / base
+    return results
+
+
+def bench_headless(duration: float) -> dict[str, float]:
+    sc = load_scenario('circle_step').with_duration(duration)
+    t0 = time.perf_counter()
+    HeadlessSimulation(sc).run()
+    wall = time.perf_counter() - t0
+    return {'headless_rtf': duration / wall, 'headless_wall_s': wall, 'headless_sim_s': duration}
+
+
+def bench_graph(duration: float, followers: int) -> dict[str, float]:
+    from hybrid_follower.graph_runner import run_graph
+    sc = load_scenario('circle_step').with_duration(duration)
+    with tempfile.TemporaryDirectory() as tmp:
+        m = run_graph(sc, Path(tmp) / 'run', mode='lockstep', plots=False, followers=followers)
+    return {'lockstep_rtf': m['real_time_factor'], 'lockstep_wall_s': m['wall_time_s'], 'followers': followers}
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument('--quick', action='store_true', help='short runs (CI): figures produced, not precise')
+    p.add_argument('--json', type=Path, help='write all figures to this JSON file')
+    p.add_argument('--no-graph', action='store_true', help='skip the multi-process graph measurements')
+    p.add_argument('--followers', type=int, nargs='+', default=[1, 2, 4], help='follower counts for scaling')
+    args = p.parse_args(argv)
+    repeats = 300 if args.quick else 3000
+    out: dict[str, object] = {'machine': {'cpu': cpu_name(), 'cores': os.cpu_count(), **versions()}}
+    out.update(bench_control(repeats))
+    out.update(bench_headless(2.0 if args.quick else 20.0))
+    if not args.no_graph:
+        scaling = []
+        for n in ([1] if args.quick else args.followers):
+            scaling.append(bench_graph(1.0 if args.quick else 20.0, n))
+        out['lockstep_rtf'] = scaling[0]['lockstep_rtf']
+        out['lockstep_scaling'] = scaling
+        if len(scaling) > 1:
+            walls = np.array([s['lockstep_wall_s'] for s in scaling])
+            ns = np.array([s['followers'] for s in scaling])
+            out['lockstep_wall_s_per_follower'] = float(np.polyfit(ns, walls, 1)[0])
+    print_table(out)
+    if args.json:
+        args.json.write_text(json.dumps(out, indent=2) + '\n')
+    return 0
+
+
+def print_table(out: dict[str, object]) -> None:
+    print(f"machine: {out['machine']}")
+    print(f"{'figure':32s} {'median':>12s} {'p99':>12s}")
+    for key, value in out.items():
+        if isinstance(value, dict) and 'median' in value:
+            print(f"{key:32s} {value['median']:12.2f} {value['p99']:12.2f}")
+    for key in ('control_step_ratio', 'leader_controller_ratio', 'headless_rtf', 'lockstep_rtf',
+                'lockstep_wall_s_per_follower', 'plant_substeps'):
+        if key in out:
+            print(f'{key:32s} {out[key]:12.2f}')
+    for s in out.get('lockstep_scaling', []):
+        print(f"lockstep followers={s['followers']}: rtf {s['lockstep_rtf']:.2f} (wall {s['lockstep_wall_s']:.2f} s)")
+
+
+if __name__ == '__main__':
+    sys.exit(main())
