@@ -114,12 +114,26 @@ def bench_graph(duration: float, followers: int) -> dict[str, float]:
     return {'lockstep_rtf': m['real_time_factor'], 'lockstep_wall_s': m['wall_time_s'], 'followers': followers}
 
 
+REALTIME_SCENARIO = Path(__file__).resolve().parents[1] / 'config' / 'scenarios' / 'extra' / 'circle_step_near.yaml'
+
+
+def bench_realtime(seconds: float, followers: int) -> dict[str, float]:
+    """Realtime graph on the wall clock: period jitter, state -> command latency, missed cycles."""
+    from hybrid_follower.graph_runner import run_graph
+    sc = load_scenario(REALTIME_SCENARIO).with_duration(seconds)
+    with tempfile.TemporaryDirectory() as tmp:
+        m = run_graph(sc, Path(tmp) / 'run', mode='realtime', plots=False, followers=followers)
+    return {'followers': followers, **m['realtime']}
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument('--quick', action='store_true', help='short runs (CI): figures produced, not precise')
     p.add_argument('--json', type=Path, help='write all figures to this JSON file')
     p.add_argument('--no-graph', action='store_true', help='skip the multi-process graph measurements')
     p.add_argument('--followers', type=int, nargs='+', default=[1, 2, 4], help='follower counts for scaling')
+    p.add_argument('--realtime-seconds', type=float, default=60.0,
+                   help='length of each realtime run (default 60; --quick: 2; 0 skips realtime)')
     args = p.parse_args(argv)
     repeats = 300 if args.quick else 3000
     out: dict[str, object] = {'machine': {'cpu': cpu_name(), 'cores': os.cpu_count(), **versions()}}
@@ -135,6 +149,9 @@ def main(argv: list[str] | None = None) -> int:
             walls = np.array([s['lockstep_wall_s'] for s in scaling])
             ns = np.array([s['followers'] for s in scaling])
             out['lockstep_wall_s_per_follower'] = float(np.polyfit(ns, walls, 1)[0])
+        seconds = 2.0 if args.quick else args.realtime_seconds
+        if seconds > 0:
+            out['realtime'] = [bench_realtime(seconds, n) for n in ([1] if args.quick else args.followers)]
     print_table(out)
     if args.json:
         args.json.write_text(json.dumps(out, indent=2) + '\n')
@@ -153,6 +170,11 @@ def print_table(out: dict[str, object]) -> None:
             print(f'{key:32s} {out[key]:12.2f}')
     for s in out.get('lockstep_scaling', []):
         print(f"lockstep followers={s['followers']}: rtf {s['lockstep_rtf']:.2f} (wall {s['lockstep_wall_s']:.2f} s)")
+    for r in out.get('realtime', []):
+        print(f"realtime followers={r['followers']}: jitter p50/p99/max {r.get('jitter_p50_ms', float('nan')):.2f}/"
+              f"{r.get('jitter_p99_ms', float('nan')):.2f}/{r.get('jitter_max_ms', float('nan')):.2f} ms, latency "
+              f"p50/p99 {r.get('latency_p50_ms', float('nan')):.2f}/{r.get('latency_p99_ms', float('nan')):.2f} ms, "
+              f"missed {r['missed_cycles']} of {r['cycles']}")
 
 
 if __name__ == '__main__':
