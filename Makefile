@@ -34,6 +34,9 @@ test: $(STAMP)
 report: $(STAMP)
 	$(PY) scripts/run_all.py --all
 
+compare: $(STAMP)
+	$(PY) scripts/compare.py
+
 bench: $(STAMP)
 	$(PY) scripts/bench.py --json runs/bench.json
 

@@ -24,7 +24,8 @@ from arm_sim.task_space import damped_solve, task_state
 from hybrid_leader.tracking import TrackingController
 from wall_sensor.sensor import ForceTorqueSensor
 
-from hybrid_follower.hybrid import HybridController, LeaderObserver
+from hybrid_follower.controllers import make_controller
+from hybrid_follower.hybrid import LeaderObserver
 from hybrid_follower.scenario import Scenario
 
 TIMESERIES_COLUMNS: tuple[str, ...] = (
@@ -76,7 +77,15 @@ def initial_states(model: ArmModel, scenario: Scenario) -> InitialStates:
 class HeadlessSimulation:
     """Leader plant + leader controller, follower plant + wall + sensor + hybrid controller."""
 
-    def __init__(self, scenario: Scenario) -> None:
+    def __init__(self, scenario: Scenario, *, controller_model: ArmModel | None = None,
+                 leader_acceleration: str = 'measured') -> None:
+        """``controller_model``: the follower controller's own model when it differs from the plant's
+        (model-mismatch studies; default: the plant's). ``leader_acceleration``: 'measured' (q̈_l under
+        the applied torque, default) or 'estimated' (backward difference (q̇_l,k - q̇_l,k-1) / T, zero at
+        k = 0, as the follower node's option of the same name)."""
+        if leader_acceleration not in ('measured', 'estimated'):
+            raise ValueError(f"leader_acceleration: expected 'measured' or 'estimated', got {leader_acceleration!r}")
+        self.leader_acceleration = leader_acceleration
         self.scenario = scenario
         self.model = ArmModel(scenario.robot)
         init = initial_states(self.model, scenario)
@@ -86,7 +95,7 @@ class HeadlessSimulation:
         self.leader_controller = TrackingController(self.model, scenario.leader.trajectory, scenario.leader.gains)
         self.sensor = ForceTorqueSensor(self.model, wall, scenario.sensor, scenario.control_period)
         self.observer = LeaderObserver(self.model, scenario.leader.transform, scenario.follower.control.min_cos_theta)
-        self.controller = HybridController(self.model, scenario.follower.control)
+        self.controller = make_controller(controller_model or self.model, scenario, period=scenario.control_period)
         self.limits = scenario.robot.torque_limits
         self.saturated_steps = 0
 
@@ -97,9 +106,13 @@ class HeadlessSimulation:
         period = sc.control_period
         out = np.empty((n, len(TIMESERIES_COLUMNS)))
         lp, fp = self.leader_plant, self.follower_plant
+        previous_qdl = None
         for k in range(n):
             t = k * period
             ql, qdl, qddl = lp.q.copy(), lp.qd.copy(), lp.measured_acceleration()
+            if self.leader_acceleration == 'estimated':
+                qddl = np.zeros(6) if previous_qdl is None else (qdl - previous_qdl) / period
+                previous_qdl = qdl
             q, qd = fp.q.copy(), fp.qd.copy()
             wrench_sensor = self.sensor.measure(q, qd)
             tau_l, _ = saturate(self.leader_controller.compute(t, ql, qdl), self.limits)

@@ -32,6 +32,9 @@ from arm_sim.task_space import (
 from wall_sensor.sensor import sensor_to_world
 
 CONTROLLERS = ('hybrid_thesis', 'position')
+# Laws it is compared with (hybrid_follower.controllers; build any of them with make_controller()).
+COMPARISON_CONTROLLERS = ('raibert_craig', 'yoshikawa', 'parallel', 'impedance', 'admittance')
+ALL_CONTROLLERS = CONTROLLERS + COMPARISON_CONTROLLERS
 
 
 @dataclass(frozen=True)
@@ -57,13 +60,15 @@ class HybridConfig:
     controller: str = 'hybrid_thesis'
     jacobian_damping: float = 1e-6  # γ of the damped pseudo-inverse
     min_cos_theta: float = 1e-3  # Euler-representation guard
+    # Overrides of a comparison law's gains (merged over config/controllers.yaml); unused by HybridController.
+    controller_params: dict[str, Any] | None = None
 
     def __post_init__(self) -> None:
         s = np.asarray(self.selection_force)
         if s.shape != (6,) or not np.all((s == 0) | (s == 1)):
             raise ConfigError(f'follower.selection_force: expected 6 entries each 0 or 1, got {s.tolist()}')
-        if self.controller not in CONTROLLERS:
-            raise ConfigError(f'follower.controller: expected one of {list(CONTROLLERS)}, got {self.controller!r}')
+        if self.controller not in ALL_CONTROLLERS:
+            raise ConfigError(f'follower.controller: expected one of {list(ALL_CONTROLLERS)}, got {self.controller!r}')
 
     @property
     def selection_position(self) -> np.ndarray:
@@ -83,10 +88,14 @@ class HybridConfig:
             if not np.array_equal(s_p + s_f, np.ones(6)):
                 raise ConfigError(f'{key}.selection_position: S_p + S_f must equal I (4.20); '
                                   f'got S_p={s_p.tolist()}, S_f={s_f.tolist()}')
+        params = data.get('controller_params')
+        if params is not None:
+            params = dict(as_mapping(params, f'{key}.controller_params'))
         return cls(HybridGains.from_dict(data.get('gains'), f'{key}.gains'), s_f,
-                   choice(data.get('controller', 'hybrid_thesis'), f'{key}.controller', CONTROLLERS),
+                   choice(data.get('controller', 'hybrid_thesis'), f'{key}.controller', ALL_CONTROLLERS),
                    as_positive(data.get('jacobian_damping', 1e-6), f'{key}.jacobian_damping', allow_zero=True),
-                   as_positive(data.get('min_cos_theta', 1e-3), f'{key}.min_cos_theta'))
+                   as_positive(data.get('min_cos_theta', 1e-3), f'{key}.min_cos_theta'),
+                   params)
 
 
 @dataclass
@@ -132,6 +141,10 @@ class HybridController:
     """Hybrid force/motion synchronization law of the thesis (see module docstring)."""
 
     def __init__(self, model: ArmModel, config: HybridConfig) -> None:
+        if config.controller not in CONTROLLERS:
+            # Fail loudly rather than run the thesis law under another law's name.
+            raise ConfigError(f'follower.controller: {config.controller!r} is not a HybridController law; '
+                              'build it with hybrid_follower.controllers.make_controller()')
         self.model = model
         self.data = model.new_data()
         self.config = config

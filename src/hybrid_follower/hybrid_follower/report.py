@@ -16,8 +16,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-
 from arm_sim.model import ArmModel
+
 from hybrid_follower.analysis import COL, read_timeseries_csv
 from hybrid_follower.scenario import Scenario, load_scenario
 

@@ -31,6 +31,7 @@ from hybrid_leader.tracking import TrackingGains
 from hybrid_leader.trajectory import Circle, ConstantPose, trajectory_from_dict
 from wall_sensor.sensor import SensorConfig
 
+from hybrid_follower.controllers import controller_parameters
 from hybrid_follower.force_reference import ForceProfile
 from hybrid_follower.hybrid import HybridConfig
 
@@ -111,8 +112,9 @@ def _leader_from_dict(data: Any, key: str = 'leader') -> LeaderSpec:
 def _follower_from_dict(data: Any, key: str = 'follower') -> FollowerSpec:
     data = as_mapping(data, key)
     check_keys(data, key, {'controller', 'selection_force', 'gains'},
-               {'selection_position', 'force_reference', 'jacobian_damping', 'min_cos_theta'})
+               {'selection_position', 'force_reference', 'jacobian_damping', 'min_cos_theta', 'controller_params'})
     control = HybridConfig.from_dict(data, key)
+    controller_parameters(control, key=f'{key}.controller_params')  # comparison laws: gains resolvable?
     if 'force_reference' in data:
         force = ForceProfile.from_dict(data['force_reference'], f'{key}.force_reference')
     elif control.controller == 'position':

@@ -1,0 +1,516 @@
+"""The control laws the thesis's hybrid controller is compared with, and the factory that builds any law.
+
+Every law here has the :class:`~hybrid_follower.hybrid.HybridController` interface:
+``compute(q, qd, leader, wrench, force_desired, wrench_frame='world'|'sensor') -> HybridOutput``, plus
+``reset()`` (clears integrators, compliant references and the Euler-angle continuity). They all take
+the leader's *measured* motion X_l, Ẋ_l, Ẍ_l as the position reference (synchronization) and F, the
+wrench the flange applies to the environment in the world (= constraint) frame. Notation:
+X_e = X_l - X, Ẋ_e = Ẋ_l - Ẋ, F_e = F_d - F, S_f from ``follower.selection_force``, S_p = I - S_f,
+ID(u) = C q̇ + g + M J_a^-1 (u - J̇_a q̇) (task-space inverse dynamics, damped J_a^-1).
+
+=================  ==================================================================================
+``hybrid_thesis``   the thesis's law (4.29-4.32), :class:`HybridController`
+``position``        the thesis's pure position mode, :class:`HybridController`
+``raibert_craig``   Raibert & Craig 1981, kinematic hybrid control (:class:`RaibertCraigController`)
+``yoshikawa``       Yoshikawa 1987, dynamic hybrid control, constant constraint (:class:`YoshikawaController`)
+``parallel``        Chiaverini & Sciavicco 1993, parallel force/position (:class:`ParallelController`)
+``impedance``       Hogan 1985, task-space impedance with force measurement (:class:`ImpedanceController`)
+``admittance``      admittance (position-based impedance) as ros2_controllers' admittance_controller
+                    (:class:`AdmittanceController`)
+=================  ==================================================================================
+
+Gains come from ``config/controllers.yaml`` (one section per law, tuned once by the rule stated
+there and in :func:`tuning_rule`), optionally overridden per scenario by ``follower.controller_params``.
+Integrator states are bounded (clamped: anti-windup) and only integrate on a force axis while the
+measured force on it exceeds ``integrate_above_N`` (no wind-up during the free-space approach).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from arm_sim.config import ConfigError, as_mapping, as_positive, as_vector, check_keys, load_yaml
+from arm_sim.contact import WallConfig, repulsive_distance_for_force, repulsive_stiffness
+from arm_sim.ik import UnreachablePoseError, solve_ik
+from arm_sim.model import ArmModel
+from arm_sim.task_space import (
+    damped_solve,
+    inverse_dynamics_torque,
+    mobility_tensor,
+    pose_error,
+    task_state,
+)
+from wall_sensor.sensor import sensor_to_world
+
+from hybrid_follower.hybrid import (
+    ALL_CONTROLLERS,
+    CONTROLLERS,
+    HybridConfig,
+    HybridController,
+    HybridOutput,
+    LeaderMotion,
+)
+
+CONTROLLERS_FILE = Path(__file__).resolve().parents[3] / 'config' / 'controllers.yaml'
+DEFAULT_PERIOD = 0.01  # s; DESIGN section 8 (100 Hz). Pass the scenario's control_period_s.
+
+# Parameter kinds: 'gain' = 6 positive numbers, 'gain0' = 6 numbers >= 0, 'pose' = 6 numbers (expressions ok),
+# 'pos' = one positive number, 'pos0' = one number >= 0, 'bool', 'axes' = 6 x 0|1 or the string 'selection_force'.
+PARAMETERS: dict[str, dict[str, str]] = {
+    'raibert_craig': {'K_pp': 'gain', 'K_pd': 'gain', 'gain_pose': 'pose', 'gain_pose_guess': 'pose',
+                      'K_fP': 'gain0', 'K_fI': 'gain0', 'D_f': 'gain0',
+                      'force_integral_limit_N': 'pos', 'integrate_above_N': 'pos0'},
+    'yoshikawa': {'K_pp': 'gain', 'K_pd': 'gain', 'K_fd': 'gain0', 'K_fP': 'gain0', 'K_fI': 'gain0',
+                  'force_integral_limit_N': 'pos', 'integrate_above_N': 'pos0'},
+    'parallel': {'K_P': 'gain', 'K_D': 'gain', 'C_P': 'gain0', 'C_I': 'gain0',
+                 'position_offset_limit_m': 'pos', 'integrate_above_N': 'pos0'},
+    'impedance': {'M_d': 'gain', 'D_d': 'gain', 'K_d': 'gain0', 'force_reference': 'bool'},
+    'admittance': {'M_a': 'gain', 'D_a': 'gain', 'K_a': 'gain0', 'selected_axes': 'axes',
+                   'K_pp': 'gain', 'K_pd': 'gain', 'offset_limit_m': 'pos'},
+}
+
+
+# --- configuration --------------------------------------------------------------------------------
+_FILE_CACHE: dict[tuple[str, float], dict[str, Any]] = {}
+
+
+def load_controllers_file(path: str | Path | None = None) -> dict[str, Any]:
+    """The ``controllers:`` mapping of ``config/controllers.yaml`` (cached per path and mtime)."""
+    path = Path(path or CONTROLLERS_FILE)
+    try:
+        stamp = path.stat().st_mtime
+    except OSError as exc:
+        raise ConfigError(f'{path}: cannot read ({exc.strerror})') from None
+    key = (str(path), stamp)
+    if key not in _FILE_CACHE:
+        data = load_yaml(path)
+        check_keys(data, path.name, {'controllers'}, {'tuning', 'note'})
+        sections = as_mapping(data['controllers'], f'{path.name}: controllers')
+        check_keys(sections, f'{path.name}: controllers', set(), set(PARAMETERS))
+        _FILE_CACHE[key] = {k: dict(as_mapping(v, f'{path.name}: controllers.{k}')) for k, v in sections.items()}
+    return _FILE_CACHE[key]
+
+
+def _parse(kind: str, value: Any, key: str) -> Any:
+    if kind in ('gain', 'gain0'):
+        return as_vector(value, key, 6, positive=True, allow_zero=kind == 'gain0')
+    if kind == 'pose':
+        return as_vector(value, key, 6)
+    if kind in ('pos', 'pos0'):
+        return as_positive(value, key, allow_zero=kind == 'pos0')
+    if kind == 'bool':
+        if not isinstance(value, bool):
+            raise ConfigError(f'{key}: expected true or false, got {value!r}')
+        return value
+    if kind == 'axes':
+        if value == 'selection_force':
+            return value
+        v = as_vector(value, key, 6)
+        if not np.all((v == 0) | (v == 1)):
+            raise ConfigError(f"{key}: expected 6 entries each 0 or 1, or 'selection_force', got {v.tolist()}")
+        return v
+    raise AssertionError(kind)
+
+
+def controller_parameters(config: HybridConfig, path: str | Path | None = None,
+                          key: str = 'follower.controller_params') -> dict[str, Any]:
+    """The validated gains of ``config.controller``: its ``controllers.yaml`` section with
+    ``config.controller_params`` merged over it. Empty for the two HybridController laws."""
+    name = config.controller
+    overrides = dict(config.controller_params or {})
+    if name in CONTROLLERS:
+        if overrides:
+            raise ConfigError(f'{key}: controller {name!r} takes its gains from follower.gains, not controller_params')
+        return {}
+    spec = PARAMETERS[name]
+    check_keys(overrides, key, set(), set(spec))
+    file_path = Path(path or CONTROLLERS_FILE)
+    section = load_controllers_file(file_path).get(name)
+    if section is None:
+        raise ConfigError(f'{file_path.name}: controllers.{name}: missing (needed by follower.controller {name!r})')
+    check_keys(section, f'{file_path.name}: controllers.{name}', set(spec) - set(overrides), set(spec) | {'note'})
+    out: dict[str, Any] = {}
+    for pname, kind in spec.items():
+        if pname in overrides:
+            out[pname] = _parse(kind, overrides[pname], f'{key}.{pname}')
+        else:
+            out[pname] = _parse(kind, section[pname], f'{file_path.name}: controllers.{name}.{pname}')
+    return out
+
+
+def make_controller(model: ArmModel, follower_spec_or_config: Any, *, period: float | None = None,
+                    controllers_file: str | Path | None = None):
+    """Build the follower law named by ``controller``.
+
+    ``follower_spec_or_config``: a :class:`HybridConfig`, a ``FollowerSpec`` (its ``.control``) or a
+    ``Scenario`` (its ``.follower.control``; the period then defaults to its ``control_period``).
+    ``model`` is the *controller's* model (it may differ from the plant's: model-mismatch studies).
+    ``period`` [s] is the control period the integrators use (default: the scenario's, else 10 ms).
+    ``hybrid_thesis`` and ``position`` return the unchanged :class:`HybridController`.
+    """
+    obj = follower_spec_or_config
+    if hasattr(obj, 'follower') and hasattr(obj, 'control_period'):  # a Scenario
+        period = obj.control_period if period is None else period
+        obj = obj.follower
+    config = obj.control if hasattr(obj, 'control') else obj
+    if not isinstance(config, HybridConfig):
+        raise TypeError(f'make_controller: expected a HybridConfig, FollowerSpec or Scenario, got {type(obj).__name__}')
+    period = DEFAULT_PERIOD if period is None else float(period)
+    if not period > 0:
+        raise ConfigError(f'control period: expected a positive number of seconds, got {period}')
+    if config.controller in CONTROLLERS:
+        controller_parameters(config, controllers_file)  # rejects stray controller_params
+        return HybridController(model, config)
+    cls = LAWS[config.controller]
+    return cls(model, config, controller_parameters(config, controllers_file), period)
+
+
+# --- building blocks ------------------------------------------------------------------------------
+class BoundedIntegrator:
+    """z_{k+1} = clip(z_k + T e_k) per axis on ``axes``, with |gain_i z_i| <= limit (anti-windup clamp).
+
+    An axis integrates only while the measured force on it exceeds ``threshold`` in magnitude (the
+    force error is meaningless before contact; integrating it would wind the state up on the approach).
+    """
+
+    def __init__(self, axes: np.ndarray, gain: np.ndarray, limit: float, period: float, threshold: float) -> None:
+        self.axes = np.asarray(axes, dtype=bool) & (np.asarray(gain) > 0)
+        self.gain = np.asarray(gain, dtype=float)
+        self.bound = np.where(self.axes, limit / np.where(self.gain > 0, self.gain, 1.0), 0.0)
+        self.period = period
+        self.threshold = threshold
+        self.state = np.zeros(6)
+
+    def reset(self) -> None:
+        self.state = np.zeros(6)
+
+    def update(self, error: np.ndarray, force: np.ndarray) -> np.ndarray:
+        active = self.axes & (np.abs(force) > self.threshold)
+        self.state = np.clip(self.state + np.where(active, self.period * error, 0.0), -self.bound, self.bound)
+        return self.state
+
+    @property
+    def saturated(self) -> bool:
+        return bool(np.any(self.axes & (np.abs(self.state) >= self.bound)))
+
+
+class _TaskLaw:
+    """Common measurement handling: model terms, X, Ẋ with Euler continuity, F in the world frame."""
+
+    name = ''
+
+    def __init__(self, model: ArmModel, config: HybridConfig, params: dict[str, Any], period: float) -> None:
+        self.model = model
+        self.data = model.new_data()
+        self.config = config
+        self.params = params
+        self.period = period
+        self._s_f = np.asarray(config.effective_selection_force, dtype=float)
+        self._s_p = 1.0 - self._s_f
+        self._euler: np.ndarray | None = None
+
+    def reset(self) -> None:
+        """Forget all internal state (integrators, compliant reference, Euler continuity)."""
+        self._euler = None
+
+    def _measure(self, q, qd, wrench, wrench_frame):
+        terms = self.model.terms(self.data, q, qd)
+        if wrench_frame == 'sensor':
+            force = sensor_to_world(wrench, terms.rotation)
+        elif wrench_frame == 'world':
+            force = np.asarray(wrench, dtype=float)
+        else:
+            raise ValueError(f"wrench_frame: expected 'world' or 'sensor', got {wrench_frame!r}")
+        state = task_state(terms, qd, self._euler, self.config.min_cos_theta)
+        self._euler = state.pose[3:]
+        return terms, state, force
+
+    def _id(self, terms, state, u):
+        return inverse_dynamics_torque(terms, state, u, self.config.jacobian_damping)
+
+
+# --- the laws -------------------------------------------------------------------------------------
+class RaibertCraigController(_TaskLaw):
+    """Raibert & Craig (1981), hybrid position/force control (thesis 3.2.2, eqs. 3.5-3.11).
+
+    Errors are selected in the constraint frame (= world here) and mapped to the joints, position by
+    J^-1 (3.6, 3.7), force by J^T (3.8); gravity compensation only, no inverse dynamics, no
+    Coriolis or acceleration feed-forward (a kinematic scheme):
+
+        q_e  = J_a^-1 S_p (K_pp X_e + K_pd Ẋ_e)                     (joint-space PD on J^-1-mapped errors)
+        τ_p  = M_c q_e + g(q),   M_c = M(q_c), constant (gain matrix fixed at the tuning pose X_c)
+        τ_f  = J^T S_f (F_d + K_fP F_e + K_fI ∫F_e - D_f Ẋ)         (feed-forward + PI force loop + damping)
+        τ    = τ_p + τ_f                                             (3.9)
+
+    The joint gain matrices are M_c·(task gains): near X_c the position axes get the Table A.3 dynamics.
+    """
+
+    name = 'raibert_craig'
+
+    def __init__(self, model, config, params, period) -> None:
+        super().__init__(model, config, params, period)
+        try:
+            q_c = solve_ik(model, params['gain_pose'], params['gain_pose_guess'])
+        except UnreachablePoseError as exc:
+            raise ConfigError(f'controllers.raibert_craig.gain_pose: {exc}') from None
+        self.gain_configuration = q_c
+        self.gain_matrix = model.terms(model.new_data(), q_c, np.zeros(6)).mass_matrix  # M_c
+        self.integrator = BoundedIntegrator(self._s_f, params['K_fI'], params['force_integral_limit_N'], period,
+                                            params['integrate_above_N'])
+
+    def reset(self) -> None:
+        super().reset()
+        self.integrator.reset()
+
+    def compute(self, q, qd, leader: LeaderMotion, wrench, force_desired, wrench_frame: str = 'world') -> HybridOutput:
+        p = self.params
+        terms, state, force = self._measure(q, qd, wrench, wrench_frame)
+        x_e = pose_error(leader.pose, state.pose)
+        xd_e = leader.velocity - state.velocity
+        f_e = force_desired - force
+        u = self._s_p * (p['K_pp'] * x_e + p['K_pd'] * xd_e)
+        q_e = damped_solve(state.analytical_jacobian, u, self.config.jacobian_damping)  # 3.6-3.7
+        z = self.integrator.update(f_e, force)
+        f_cmd = self._s_f * (force_desired + p['K_fP'] * f_e + p['K_fI'] * z - p['D_f'] * state.velocity)
+        tau = self.gain_matrix @ q_e + terms.gravity + terms.jacobian.T @ f_cmd  # 3.8-3.9
+        return HybridOutput(tau, state.pose, state.velocity, x_e, xd_e, f_e, u, force)
+
+
+class YoshikawaController(_TaskLaw):
+    """Yoshikawa (1987), dynamic hybrid control, in the thesis's simplified constant-constraint form (3.2.3).
+
+    Constraint frame E = I (constant, = world), E_F = rows of S_f, E_P = rows of S_p, Ė_F = 0, with
+    the position and force feedback of Fig. 3.6:
+
+        r̈_EPd = Ẍ_l + K_pd Ẋ_e + K_pp X_e                          (position feedback on E_P)
+        a      = S_p r̈_EPd - S_f K_fd Ẋ                             (3.21's -Ė_F ṙ = 0, plus normal damping)
+        τ_P    = M J_a^-1 (a - J̇_a q̇) + C q̇ + g                    (3.19, 3.21)
+        τ_F    = J^T S_f (F_d + K_fP F_e + K_fI ∫F_e)                (3.20 with force feedback)
+        τ      = τ_P + τ_F                                           (3.18)
+
+    Unlike the thesis's law the measured force is not fed forward: force errors reach the position
+    axes through W = J_a M^-1 J^T during transients. The normal damping replaces the rigid-constraint
+    assumption (the wall is compliant), without it the approach would be undamped.
+    """
+
+    name = 'yoshikawa'
+
+    def __init__(self, model, config, params, period) -> None:
+        super().__init__(model, config, params, period)
+        self.integrator = BoundedIntegrator(self._s_f, params['K_fI'], params['force_integral_limit_N'], period,
+                                            params['integrate_above_N'])
+
+    def reset(self) -> None:
+        super().reset()
+        self.integrator.reset()
+
+    def compute(self, q, qd, leader: LeaderMotion, wrench, force_desired, wrench_frame: str = 'world') -> HybridOutput:
+        p = self.params
+        terms, state, force = self._measure(q, qd, wrench, wrench_frame)
+        x_e = pose_error(leader.pose, state.pose)
+        xd_e = leader.velocity - state.velocity
+        f_e = force_desired - force
+        r_epd = leader.acceleration + p['K_pd'] * xd_e + p['K_pp'] * x_e
+        u = self._s_p * r_epd - self._s_f * p['K_fd'] * state.velocity
+        z = self.integrator.update(f_e, force)
+        f_cmd = self._s_f * (force_desired + p['K_fP'] * f_e + p['K_fI'] * z)
+        tau = self._id(terms, state, u) + terms.jacobian.T @ f_cmd
+        return HybridOutput(tau, state.pose, state.velocity, x_e, xd_e, f_e, u, force)
+
+
+class ParallelController(_TaskLaw):
+    """Chiaverini & Sciavicco (1993), parallel force/position control, task-space inverse dynamics.
+
+    The position loop acts on *all* axes (no S_p); a PI force loop shifts its reference along the
+    force axes, and its integral action makes the force loop dominate there in steady state:
+
+        x_F = S_f (C_P F_e + C_I ∫F_e)                     (|x_F| bounded: anti-windup)
+        u   = Ẍ_l + K_D Ẋ_e + K_P (X_e + x_F)
+        τ   = ID(u) + J^T F
+
+    At equilibrium in contact F = F_d exactly whatever the wall position (the integral takes up the
+    offset); on the free axes the position converges to the leader.
+    """
+
+    name = 'parallel'
+
+    def __init__(self, model, config, params, period) -> None:
+        super().__init__(model, config, params, period)
+        self.integrator = BoundedIntegrator(self._s_f, params['C_I'], params['position_offset_limit_m'], period,
+                                            params['integrate_above_N'])
+
+    def reset(self) -> None:
+        super().reset()
+        self.integrator.reset()
+
+    def compute(self, q, qd, leader: LeaderMotion, wrench, force_desired, wrench_frame: str = 'world') -> HybridOutput:
+        p = self.params
+        terms, state, force = self._measure(q, qd, wrench, wrench_frame)
+        x_e = pose_error(leader.pose, state.pose)
+        xd_e = leader.velocity - state.velocity
+        f_e = force_desired - force
+        z = self.integrator.update(f_e, force)
+        x_f = self._s_f * (p['C_P'] * f_e + p['C_I'] * z)
+        u = leader.acceleration + p['K_D'] * xd_e + p['K_P'] * (x_e + x_f)
+        tau = self._id(terms, state, u) + terms.jacobian.T @ force
+        return HybridOutput(tau, state.pose, state.velocity, x_e, xd_e, f_e, u, force)
+
+
+class ImpedanceController(_TaskLaw):
+    """Hogan (1985), impedance control in task space with force measurement and inverse dynamics.
+
+    Target impedance between the leader's motion and the follower (all six axes, diagonal M_d, D_d, K_d):
+
+        M_d Ë_e + D_d Ẋ_e + K_d X_e = F - F_d         (F_d = 0 with force_reference: false)
+        u = Ẍ_l + M_d^-1 (D_d Ẋ_e + K_d X_e + F_d - F)
+        τ = ID(u) + J^T F                              (the measured force is cancelled, then re-shaped)
+
+    There is no force loop: in steady state F = F_d + K_d (X_l - X), so against a wall of stiffness k
+    at y_w the force settles at k/(k + K_d) · (F_d + K_d (y_l - y_w)) - the reference's penetration
+    through the two springs in series.
+    """
+
+    name = 'impedance'
+
+    def compute(self, q, qd, leader: LeaderMotion, wrench, force_desired, wrench_frame: str = 'world') -> HybridOutput:
+        p = self.params
+        terms, state, force = self._measure(q, qd, wrench, wrench_frame)
+        x_e = pose_error(leader.pose, state.pose)
+        xd_e = leader.velocity - state.velocity
+        f_e = force_desired - force
+        h = f_e if p['force_reference'] else -force
+        u = leader.acceleration + (p['D_d'] * xd_e + p['K_d'] * x_e + h) / p['M_d']
+        tau = self._id(terms, state, u) + terms.jacobian.T @ force
+        return HybridOutput(tau, state.pose, state.velocity, x_e, xd_e, f_e, u, force)
+
+
+class AdmittanceController(_TaskLaw):
+    """Admittance control (position-based impedance), as ros2_controllers' ``admittance_controller``.
+
+    An outer mass-spring-damper driven by the F/T reading moves a compliant offset Δ of the reference
+    on the selected axes A (default S_f); a stiff inner position loop tracks X_c = X_l + Δ:
+
+        M_a Δ̈ + D_a Δ̇ + K_a Δ = A (F_d - F)           (Δ̈ held over the control period, as the plant's
+                                                         torque; |Δ| <= offset_limit_m, Δ̇ = 0 at the bound)
+        u = Ẍ_l + Δ̈ + K_pd (Ẋ_l + Δ̇ - Ẋ) + K_pp (X_l + Δ - X)
+        τ = ID(u) + J^T F                              (inner loop = the thesis's position loop, all axes)
+
+    Steady state: K_a Δ = F_d - F, i.e. F = F_d + K_a (y_l - y) on a selected axis, and against a
+    wall of stiffness k at y_w: F = k/(k + K_a) · (F_d + K_a (y_l - y_w)). K_a = 0 gives pure force
+    regulation (F -> F_d).
+    """
+
+    name = 'admittance'
+
+    def __init__(self, model, config, params, period) -> None:
+        super().__init__(model, config, params, period)
+        axes = params['selected_axes']
+        self.axes = self._s_f.copy() if isinstance(axes, str) else np.asarray(axes, dtype=float)
+        self.offset = np.zeros(6)
+        self.offset_velocity = np.zeros(6)
+
+    def reset(self) -> None:
+        super().reset()
+        self.offset = np.zeros(6)
+        self.offset_velocity = np.zeros(6)
+
+    def _offset_reference(self, f_e: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(Δ_k, Δ̇_k, Δ̈_k) for this step; then advances the filter to k+1 exactly as the plant moves
+        under a held acceleration (Δ += T Δ̇ + T²/2 Δ̈, Δ̇ += T Δ̈), so a perfectly tracking inner loop
+        sees no error from the discretisation."""
+        p, dt = self.params, self.period
+        off, vel = self.offset, self.offset_velocity
+        acc = self.axes * (f_e - p['D_a'] * vel - p['K_a'] * off) / p['M_a']
+        new_off = off + dt * vel + 0.5 * dt * dt * acc
+        new_vel = vel + dt * acc
+        limit = p['offset_limit_m']
+        clipped = np.abs(new_off) > limit
+        self.offset = np.clip(new_off, -limit, limit)
+        self.offset_velocity = np.where(clipped, 0.0, new_vel)
+        return off, vel, acc
+
+    def compute(self, q, qd, leader: LeaderMotion, wrench, force_desired, wrench_frame: str = 'world') -> HybridOutput:
+        p = self.params
+        terms, state, force = self._measure(q, qd, wrench, wrench_frame)
+        x_e = pose_error(leader.pose, state.pose)
+        xd_e = leader.velocity - state.velocity
+        f_e = force_desired - force
+        off, vel, acc = self._offset_reference(f_e)
+        u = leader.acceleration + acc + p['K_pd'] * (xd_e + vel) + p['K_pp'] * (x_e + off)
+        tau = self._id(terms, state, u) + terms.jacobian.T @ force
+        return HybridOutput(tau, state.pose, state.velocity, x_e, xd_e, f_e, u, force)
+
+
+LAWS = {c.name: c for c in (RaibertCraigController, YoshikawaController, ParallelController,
+                            ImpedanceController, AdmittanceController)}
+assert set(LAWS) | set(CONTROLLERS) == set(ALL_CONTROLLERS)
+
+
+# --- the tuning rule ------------------------------------------------------------------------------
+def wall_stiffness_at(wall: WallConfig, force: float) -> tuple[float, float]:
+    """(distance from the wall plane to the contact equilibrium, local stiffness dF/dδ) at ``force``."""
+    if wall.model == 'repulsive':
+        rho = repulsive_distance_for_force(force, wall.eta, wall.rho0)
+        return rho, repulsive_stiffness(rho, wall.eta, wall.rho0, wall.rho_min)
+    return -force / wall.stiffness, wall.stiffness
+
+
+def tuning_rule(model: ArmModel, scenario: Any, guess: np.ndarray, integral_fraction: float = 1.0 / 8.0) -> dict:
+    """The numbers of ``config/controllers.yaml`` from the default scenario (one rule, not per scenario).
+
+    * Position axes: the Table A.3 closed loop in every law, ω_n = sqrt(K_pp) (20 rad/s
+      translational, 10 rad/s rotational), ζ = K_pd / (2 ω_n) = 1.
+    * Force axis n (the wall normal): the thesis's force loop ÿ = w K_fp F_e - K_fd ẏ is matched at
+      the tuning point - the default scenario's contact equilibrium at F_d(0) (the leader's pose moved
+      off the wall to where the wall gives F_d(0); arm at rest), where w = e_n^T J_a M^-1 J^T e_n and
+      the wall's local stiffness is k0. Matched means the same damping K_fd and the same contact
+      bandwidth ω_f² = w K_fp k0, *including* any spring a law keeps on the normal: parallel
+      K_P (1 + C_P k0) = ω_f², impedance/admittance (K + k0) / M = ω_f² with K / M = K_pp (one target
+      impedance on all translational axes). Raibert-Craig and Yoshikawa have no normal spring: their
+      proportional force gain 1 + K_fP = K_fp matches at every wall stiffness.
+    * Integral action (laws that have one): corner ω_i = integral_fraction · K_fd (5 rad/s), an
+      eighth of the continuous Routh limit of the matched loops on a rigid wall.
+    """
+    control = scenario.follower.control
+    gains = control.gains
+    n = int(np.flatnonzero(np.asarray(control.selection_force))[0])
+    if n > 2:
+        raise ConfigError('tuning rule: the default scenario must force-control a translational axis')
+    f0 = float(np.linalg.norm(scenario.follower.force_reference.wrench(0.0)[:3]))
+    rho, k0 = wall_stiffness_at(scenario.wall, f0)
+    pose = np.array(scenario.leader.trajectory.sample(0.0)[0], dtype=float)
+    if hasattr(scenario.leader.trajectory, 'center'):
+        pose[:3] = scenario.leader.trajectory.center
+    normal = np.asarray(scenario.wall.normal, dtype=float)
+    pose[:3] += (scenario.wall.offset - rho - normal @ pose[:3]) * normal
+    q_c = solve_ik(model, pose, guess)
+    terms = model.terms(model.new_data(), q_c, np.zeros(6))
+    st = task_state(terms, np.zeros(6))
+    w = float(mobility_tensor(st.analytical_jacobian, terms.mass_matrix, terms.jacobian)[n, n])
+    k_fp, k_fd, k_pp = float(gains.K_fp[n]), float(gains.K_fd[n]), float(gains.K_pp[n])
+    omega_f2 = w * k_fp * k0
+    omega_i = integral_fraction * k_fd
+    mass = k0 / (omega_f2 - k_pp)
+    c_p = (omega_f2 - k_pp) / (k_pp * k0)
+    trans = np.array([1.0, 1.0, 1.0, 0.0, 0.0, 0.0])  # force-loop gains: translational axes (isotropic)
+    return {
+        'contact_pose': pose, 'gain_configuration': q_c, 'w': w, 'wall_stiffness': k0, 'omega_f2': omega_f2,
+        'omega_i': omega_i, 'mass': mass,
+        'raibert_craig': {'K_pp': gains.K_pp, 'K_pd': gains.K_pd, 'gain_pose': pose, 'K_fP': (k_fp - 1.0) * trans,
+                          'K_fI': k_fp * omega_i * trans, 'D_f': k_fd / w * trans},
+        'yoshikawa': {'K_pp': gains.K_pp, 'K_pd': gains.K_pd, 'K_fd': gains.K_fd, 'K_fP': (k_fp - 1.0) * trans,
+                      'K_fI': k_fp * omega_i * trans},
+        'parallel': {'K_P': gains.K_pp, 'K_D': gains.K_pd, 'C_P': c_p * trans, 'C_I': c_p * omega_i * trans},
+        'impedance': {'M_d': np.full(6, mass), 'D_d': mass * gains.K_pd, 'K_d': mass * gains.K_pp},
+        'admittance': {'M_a': np.full(6, mass), 'D_a': mass * gains.K_pd, 'K_a': mass * gains.K_pp,
+                       'K_pp': gains.K_pp, 'K_pd': gains.K_pd},
+    }
+
+
+def tuning_inputs(path: str | Path | None = None) -> Mapping[str, Any]:
+    """The ``tuning:`` section of ``controllers.yaml`` (scenario, IK guess, integral fraction)."""
+    path = Path(path or CONTROLLERS_FILE)
+    return as_mapping(load_yaml(path).get('tuning', {}), f'{path.name}: tuning')
