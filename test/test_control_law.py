@@ -4,6 +4,7 @@ import copy
 
 import numpy as np
 import pytest
+from arm_sim.contact import repulsive_distance_for_force
 from hybrid_follower.headless import TIMESERIES_COLUMNS, HeadlessSimulation
 from hybrid_follower.scenario import load_scenario, scenario_from_dict
 
@@ -39,7 +40,9 @@ def test_position_axes_follow_linear_error_dynamics_in_contact(period):
     """With the exact model and the measured force fed forward, S_p errors obey ë + K_pd ė + K_pp e = 0 (4.42)
     even while the force axis is pressing on the wall."""
     e0_x, e0_z, e0_psi = 0.01, -0.005, 0.02
-    sc = variant('const_step', initial_pose=[e0_x, 0.78, 1.0 + e0_z, 0.0, 0.0, f'-pi + {e0_psi}'],
+    wall = load_scenario('const_step').wall
+    y0 = wall.offset - repulsive_distance_for_force(10.0, wall.eta, wall.rho0)  # at rest where F = F_d
+    sc = variant('const_step', initial_pose=[e0_x, y0, 1.0 + e0_z, 0.0, 0.0, f'-pi + {e0_psi}'],
                  initial_guess=[3.14, -2.74, 0.91, 3.14, 2.89, -1.57], control_period_s=period, duration_s=1.0,
                  **{'plant.substeps': 4})
     ts = HeadlessSimulation(sc).run()

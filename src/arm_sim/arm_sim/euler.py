@@ -32,6 +32,8 @@ def rotation_zyx(theta: np.ndarray) -> np.ndarray:
 
 def wrap_angle(a: np.ndarray | float) -> np.ndarray | float:
     """Wrap to (-π, π]; used for every angle *error*."""
+    if isinstance(a, float):
+        return a - TWO_PI * math.ceil((a - math.pi) / TWO_PI)
     out = np.asarray(a, dtype=float)
     wrapped = out - TWO_PI * np.ceil((out - math.pi) / TWO_PI)
     return float(wrapped) if np.ndim(wrapped) == 0 else wrapped
@@ -45,14 +47,15 @@ def euler_zyx(rotation: np.ndarray, previous: np.ndarray | None = None) -> np.nd
     continuous (no 2π jumps). θ never wraps on the principal branch.
     """
     r = rotation
-    theta = math.atan2(-r[2, 0], math.hypot(r[0, 0], r[1, 0]))
-    phi = math.atan2(r[1, 0], r[0, 0])
-    psi = math.atan2(r[2, 1], r[2, 2])
-    out = np.array([phi, theta, psi])
+    r00, r10, r20, r21, r22 = float(r[0, 0]), float(r[1, 0]), float(r[2, 0]), float(r[2, 1]), float(r[2, 2])
+    theta = math.atan2(-r20, math.hypot(r00, r10))
+    phi = math.atan2(r10, r00)
+    psi = math.atan2(r21, r22)
     if previous is not None:
-        out[0] = previous[0] + wrap_angle(out[0] - previous[0])
-        out[2] = previous[2] + wrap_angle(out[2] - previous[2])
-    return out
+        p0, p2 = float(previous[0]), float(previous[2])
+        phi = p0 + wrap_angle(phi - p0)
+        psi = p2 + wrap_angle(psi - p2)
+    return np.array([phi, theta, psi])
 
 
 def b_matrix(theta: np.ndarray) -> np.ndarray:
@@ -83,7 +86,7 @@ def b_matrix_inverse(theta: np.ndarray, min_cos_theta: float = 1e-3) -> np.ndarr
     if abs(ct) < min_cos_theta:
         raise EulerSingularityError(f'Euler representation singular: |cos(theta)| = {abs(ct):.2e} < {min_cos_theta:g}')
     cf, sf = math.cos(phi), math.sin(phi)
-    tt = math.tan(th)
+    tt = math.sin(th) / ct
     # Rows: φ̇, θ̇, ψ̇ from ω.
     return np.array([
         [cf * tt, sf * tt, 1.0],

@@ -115,6 +115,19 @@ class ArmModel:
         v = pin.getFrameVelocity(self.model, data, self.flange_frame_id, LWA)
         return oMf.translation.copy(), v.linear.copy()
 
+    def flange_motion(self, data: pin.Data, q: np.ndarray, qd: np.ndarray,
+                      qdd: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(R, p, twist [v; ω], classical acceleration J q̈ + J̇ q̇) of the flange, world frame.
+
+        One forward-kinematics pass, no dynamics: what a leader's measured motion needs.
+        """
+        model, fid = self.model, self.flange_frame_id
+        pin.forwardKinematics(model, data, q, qd, qdd)
+        oMf = pin.updateFramePlacement(model, data, fid)
+        twist = pin.getFrameVelocity(model, data, fid, LWA).vector.copy()
+        accel = pin.getFrameClassicalAcceleration(model, data, fid, LWA).vector.copy()
+        return oMf.rotation.copy(), oMf.translation.copy(), twist, accel
+
     # --- dynamics ----------------------------------------------------------------------------
     def terms(self, data: pin.Data, q: np.ndarray, qd: np.ndarray) -> ArmTerms:
         """Everything a task-space controller needs, from one ``computeAllTerms`` pass."""
@@ -126,9 +139,8 @@ class ArmModel:
         mass[self._lower] = mass.T[self._lower]
         # Classical (not spatial) flange acceleration with q̈ = 0 gives J̇ q̇.
         pin.forwardKinematics(model, data, q, qd, self._zero)
-        acc = pin.getFrameClassicalAcceleration(model, data, fid, LWA)
-        return ArmTerms(oMf.translation.copy(), oMf.rotation.copy(), jac,
-                        np.concatenate([acc.linear, acc.angular]), mass, data.nle.copy(), data.g.copy())
+        acc = pin.getFrameClassicalAcceleration(model, data, fid, LWA).vector.copy()
+        return ArmTerms(oMf.translation.copy(), oMf.rotation.copy(), jac, acc, mass, data.nle.copy(), data.g.copy())
 
     def forward_dynamics(self, data: pin.Data, q: np.ndarray, qd: np.ndarray, tau: np.ndarray) -> np.ndarray:
         """q̈ = M^-1 (τ - C q̇ - g) (articulated-body algorithm)."""

@@ -5,11 +5,13 @@ Pure numpy on top of :class:`arm_sim.model.ArmTerms`; no rclpy.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import math
+from dataclasses import dataclass, field
 
 import numpy as np
+import pinocchio as pin
 
-from arm_sim.euler import b_matrix_dot, b_matrix_inverse, euler_zyx, wrap_angle
+from arm_sim.euler import b_matrix_inverse, euler_zyx, wrap_angle
 from arm_sim.model import ArmTerms
 
 
@@ -24,10 +26,21 @@ class TaskState:
     b_inverse: np.ndarray  # B(Θ)^-1
 
 
+def _b_dot_times(theta: np.ndarray, theta_dot: np.ndarray) -> tuple[float, float, float]:
+    """Ḃ(Θ, Θ̇) Θ̇ as three floats (scalar math: this runs every control step)."""
+    phi, th = float(theta[0]), float(theta[1])
+    dphi, dth, dpsi = float(theta_dot[0]), float(theta_dot[1]), float(theta_dot[2])
+    cf, sf, ct, st = math.cos(phi), math.sin(phi), math.cos(th), math.sin(th)
+    return (-cf * dphi * dth + (-sf * ct * dphi - cf * st * dth) * dpsi,
+            -sf * dphi * dth + (cf * ct * dphi - sf * st * dth) * dpsi,
+            -ct * dth * dpsi)
+
+
 def euler_acceleration(theta: np.ndarray, theta_dot: np.ndarray, b_inverse: np.ndarray,
                        omega_dot: np.ndarray) -> np.ndarray:
     """Θ̈ = B^-1 (ω̇ - Ḃ Θ̇), from ω = B Θ̇."""
-    return b_inverse @ (omega_dot - b_matrix_dot(theta, theta_dot) @ theta_dot)
+    b0, b1, b2 = _b_dot_times(theta, theta_dot)
+    return b_inverse @ np.array([omega_dot[0] - b0, omega_dot[1] - b1, omega_dot[2] - b2])
 
 
 def task_state(terms: ArmTerms, qd: np.ndarray, previous_euler: np.ndarray | None = None,
@@ -39,17 +52,16 @@ def task_state(terms: ArmTerms, qd: np.ndarray, previous_euler: np.ndarray | Non
     theta = euler_zyx(terms.rotation, previous_euler)
     b_inv = b_matrix_inverse(theta, min_cos_theta)
     jac = terms.jacobian
-    ja = np.empty((6, 6))
-    ja[:3] = jac[:3]
-    ja[3:] = b_inv @ jac[3:]
-    twist = jac @ qd
-    theta_dot = b_inv @ twist[3:]
-    ja_dot_qdot = np.empty(6)
-    ja_dot_qdot[:3] = terms.jdot_qdot[:3]
+    ja = jac.copy()
+    ja[3:] = b_inv @ jac[3:]  # 4.11
+    velocity = ja @ qd  # Ẋ = [ṗ; Θ̇]
+    ja_dot_qdot = terms.jdot_qdot.copy()
     # d/dt(B^-1 J_ω) q̇ = B^-1 (J̇_ω q̇ - Ḃ Θ̇)
-    ja_dot_qdot[3:] = euler_acceleration(theta, theta_dot, b_inv, terms.jdot_qdot[3:])
-    velocity = np.concatenate([twist[:3], theta_dot])
-    return TaskState(np.concatenate([terms.position, theta]), velocity, ja, ja_dot_qdot, b_inv)
+    ja_dot_qdot[3:] = euler_acceleration(theta, velocity[3:], b_inv, ja_dot_qdot[3:])
+    pose = np.empty(6)
+    pose[:3] = terms.position
+    pose[3:] = theta
+    return TaskState(pose, velocity, ja, ja_dot_qdot, b_inv)
 
 
 def mobility_tensor(analytical_jacobian: np.ndarray, mass_matrix: np.ndarray, jacobian: np.ndarray) -> np.ndarray:
@@ -57,11 +69,26 @@ def mobility_tensor(analytical_jacobian: np.ndarray, mass_matrix: np.ndarray, ja
     return analytical_jacobian @ np.linalg.solve(mass_matrix, jacobian.T)
 
 
+_EYE6 = np.eye(6)
+
+
+def mobility_times(model: pin.Model, data: pin.Data, q: np.ndarray, terms: ArmTerms, analytical_jacobian: np.ndarray,
+                   vector: np.ndarray) -> np.ndarray:
+    """W v = J_a M^-1 J^T v (4.17) without forming W: M^-1 x is one articulated-body pass,
+    aba(q, 0, x + g) = M^-1 x (ABA at zero velocity returns M^-1 (τ - g)). ``data`` is scratch."""
+    x = terms.jacobian.T @ vector
+    return analytical_jacobian @ pin.aba(model, data, q, _ZERO6, x + terms.gravity)
+
+
+_ZERO6 = np.zeros(6)
+
+
 def damped_solve(matrix: np.ndarray, rhs: np.ndarray, damping: float) -> np.ndarray:
     """A^T (A A^T + γ I)^-1 b: the damped pseudo-inverse of the thesis (chapter 5) applied to b."""
     if damping == 0.0:
         return np.linalg.solve(matrix, rhs)
-    return matrix.T @ np.linalg.solve(matrix @ matrix.T + damping * np.eye(matrix.shape[0]), rhs)
+    eye = _EYE6 if matrix.shape[0] == 6 else np.eye(matrix.shape[0])
+    return matrix.T @ np.linalg.solve(matrix @ matrix.T + damping * eye, rhs)
 
 
 @dataclass(frozen=True)
@@ -70,43 +97,46 @@ class RigidTransform:
 
     rotation: np.ndarray
     translation: np.ndarray
+    is_identity: bool = field(init=False)
+
+    def __post_init__(self) -> None:
+        identity = bool(np.allclose(self.rotation, np.eye(3)) and np.allclose(self.translation, 0.0))
+        object.__setattr__(self, 'is_identity', identity)
 
     @classmethod
     def identity(cls) -> RigidTransform:
         return cls(np.eye(3), np.zeros(3))
 
-    @property
-    def is_identity(self) -> bool:
-        return bool(np.allclose(self.rotation, np.eye(3)) and np.allclose(self.translation, 0.0))
 
-
-def leader_task_motion(terms: ArmTerms, qd: np.ndarray, qdd: np.ndarray, transform: RigidTransform,
-                       previous_euler: np.ndarray | None = None,
+def leader_task_motion(rotation: np.ndarray, position: np.ndarray, twist: np.ndarray, accel: np.ndarray,
+                       transform: RigidTransform, previous_euler: np.ndarray | None = None,
                        min_cos_theta: float = 1e-3) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Leader X_l, Ẋ_l, Ẍ_l in the follower's world frame from its measured q, q̇, q̈.
+    """Leader X_l, Ẋ_l, Ẍ_l in the follower's world frame from its measured flange motion.
 
-    Ẍ_l = J_a q̈_l + J̇_a q̇_l, with twist and classical acceleration rotated by the fixed
-    leader-to-world transform before the Euler-rate conversion.
+    ``twist`` = J q̇_l and ``accel`` = J q̈_l + J̇ q̇_l (classical) in the leader's base frame
+    (:meth:`arm_sim.model.ArmModel.flange_motion`); both are rotated by the fixed leader-to-world
+    transform before the Euler-rate conversion, so Ẍ_l = J_a q̈_l + J̇_a q̇_l in world coordinates.
     """
     rot = transform.rotation
-    jac = terms.jacobian
-    twist = jac @ qd
-    accel = jac @ qdd + terms.jdot_qdot
-    rotation = rot @ terms.rotation
-    position = rot @ terms.position + transform.translation
-    v, w = rot @ twist[:3], rot @ twist[3:]
-    a, wd = rot @ accel[:3], rot @ accel[3:]
-    theta = euler_zyx(rotation, previous_euler)
+    if transform.is_identity:
+        world_rotation, world_position = rotation, position
+        v, w, a, wd = twist[:3], twist[3:], accel[:3], accel[3:]
+    else:
+        world_rotation, world_position = rot @ rotation, rot @ position + transform.translation
+        v, w, a, wd = rot @ twist[:3], rot @ twist[3:], rot @ accel[:3], rot @ accel[3:]
+    theta = euler_zyx(world_rotation, previous_euler)
     b_inv = b_matrix_inverse(theta, min_cos_theta)
     theta_dot = b_inv @ w
     theta_ddot = euler_acceleration(theta, theta_dot, b_inv, wd)
-    return (np.concatenate([position, theta]), np.concatenate([v, theta_dot]), np.concatenate([a, theta_ddot]))
+    return (np.concatenate([world_position, theta]), np.concatenate([v, theta_dot]),
+            np.concatenate([a, theta_ddot]))
 
 
 def pose_error(reference: np.ndarray, pose: np.ndarray) -> np.ndarray:
     """X_e = X_ref - X (4.21) with the Euler-angle components wrapped to (-π, π]."""
     err = np.asarray(reference, dtype=float) - pose
-    err[3:] = wrap_angle(err[3:])
+    for i in (3, 4, 5):
+        err[i] = wrap_angle(float(err[i]))
     return err
 
 

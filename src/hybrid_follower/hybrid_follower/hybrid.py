@@ -25,7 +25,7 @@ from arm_sim.task_space import (
     RigidTransform,
     inverse_dynamics_torque,
     leader_task_motion,
-    mobility_tensor,
+    mobility_times,
     pose_error,
     task_state,
 )
@@ -117,7 +117,7 @@ class HybridOutput:
     force_error: np.ndarray  # F_e
     u: np.ndarray
     force: np.ndarray  # F used (world frame; the thesis's F)
-    mobility: np.ndarray | None = field(default=None, repr=False)  # W (None in position mode)
+    mobility: np.ndarray | None = field(default=None, repr=False)  # W if a law forms it (the thesis law only needs W v)
 
 
 class LeaderObserver:
@@ -131,8 +131,9 @@ class LeaderObserver:
         self._euler: np.ndarray | None = None
 
     def motion(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> LeaderMotion:
-        terms = self.model.terms(self.data, q, qd)
-        pose, vel, acc = leader_task_motion(terms, qd, qdd, self.transform, self._euler, self.min_cos_theta)
+        rotation, position, twist, accel = self.model.flange_motion(self.data, q, qd, qdd)
+        pose, vel, acc = leader_task_motion(rotation, position, twist, accel, self.transform, self._euler,
+                                            self.min_cos_theta)
         self._euler = pose[3:]
         return LeaderMotion(pose, vel, acc)
 
@@ -166,14 +167,13 @@ class HybridController:
         xd_e = leader.velocity - state.velocity  # 4.23
         alpha_p = leader.acceleration + g.K_pd * xd_e + g.K_pp * x_e  # 4.31
         f_e = force_desired - force  # 4.22
-        w = None
         if self._use_force:
-            w = mobility_tensor(state.analytical_jacobian, terms.mass_matrix, terms.jacobian)  # 4.17
-            alpha_f = w @ (g.K_fp * f_e) - g.K_fd * state.velocity  # 4.32
+            w_f = mobility_times(self.model.model, self.data, q, terms, state.analytical_jacobian, g.K_fp * f_e)
+            alpha_f = w_f - g.K_fd * state.velocity  # 4.32: W K_fp F_e - K_fd Ẋ  (W of 4.17)
             u = self._s_p * alpha_p + self._s_f * alpha_f  # 4.30
         else:
             u = alpha_p
         tau = inverse_dynamics_torque(terms, state, u, self.config.jacobian_damping)  # 4.29
         if self._use_force:
             tau = tau + terms.jacobian.T @ force
-        return HybridOutput(tau, state.pose, state.velocity, x_e, xd_e, f_e, u, force, w)
+        return HybridOutput(tau, state.pose, state.velocity, x_e, xd_e, f_e, u, force)
