@@ -15,8 +15,10 @@ hybrid_follower.headless, which knows nothing about them. Thresholds (stated per
     dominant discrete pole's 2 % settling time, no overshoot;
 (d) discrete -> continuous: ln(z)/T -> s as T -> 0 (relative error < 1e-3 at T = 1e-5, O(T));
 (e) the CLI: --json figures equal the library's, --help documents the options, bad input exits 2.
-Plus the repulsive linearisation (η = 1.25e-5 stable at 10 N, bouncing after the step to 20 N), the
-impact-peak and step-overshoot estimates and the slow-variation bounds. Total run time is ~10 s.
+Plus the repulsive linearisation (η = 1.25e-5 stable at 10 N, bouncing after the step to 20 N; the previously
+shipped η = 1.3e-4 stable only below 23.2 N; the shipped η = 2e-3 stable over the scenarios' 8-30 N and equal to
+config/scenarios/_common.yaml), the impact-peak and step-overshoot estimates and the slow-variation bounds. Total
+run time is ~15 s.
 """
 
 import copy
@@ -28,8 +30,9 @@ import sys
 
 import numpy as np
 import pytest
+import yaml
 from hybrid_follower.headless import TIMESERIES_COLUMNS, HeadlessSimulation
-from hybrid_follower.scenario import load_scenario, scenario_from_dict
+from hybrid_follower.scenario import SCENARIO_DIR, load_scenario, scenario_from_dict, scenario_names
 
 from hybrid_follower import stability as st
 
@@ -37,6 +40,7 @@ COL = {n: i for i, n in enumerate(TIMESERIES_COLUMNS)}
 LEADER_GUESS = [3.14, -2.74, 0.91, 3.14, 2.89, -1.57]
 KFP, KFD, T = 10.0, 40.0, 0.01
 CONSTANT_10N = {'axis': 'y', 'terms': [{'type': 'constant', 'value': 10.0}]}
+PREVIOUS_ETA = 1.3e-4  # the η shipped before 2e-3 (10 N at 19.9 mm): stable only below 23.2 N
 
 
 def wall_variant(k, d=50.0, duration=3.0, initial_pose=None, force_reference=None, model='spring_damper', eta=None):
@@ -54,6 +58,15 @@ def wall_variant(k, d=50.0, duration=3.0, initial_pose=None, force_reference=Non
     if force_reference is not None:
         src['follower']['force_reference'] = force_reference
     return scenario_from_dict(src, 'const_step')
+
+
+def eta_variant(name, eta, duration=None):
+    """A shipped scenario with the repulsive field's η replaced (for the previous η = 1.3e-4)."""
+    src = copy.deepcopy(load_scenario(name).source)
+    src['wall']['repulsive']['eta'] = eta
+    if duration is not None:
+        src['duration_s'] = duration
+    return scenario_from_dict(src, name)
 
 
 def delay_sensor(sim, steps):
@@ -153,6 +166,21 @@ def test_repulsive_linearisation_numbers():
     rho5, k5 = st.repulsive_linearisation(10.0, 1.4e-6, 0.05)
     assert rho5 == pytest.approx(0.005, abs=5e-5)
     assert k5 == pytest.approx(6207, rel=1e-3)
+    for force, rho_mm, k_loc in ((10.0, 37.17, 1586), (20.0, 32.63, 2990), (30.0, 29.92, 4502)):  # shipped η = 2e-3
+        rho_s, k_s = st.repulsive_linearisation(force, st.DEFAULT_ETA, 0.05)
+        assert rho_s * 1e3 == pytest.approx(rho_mm, abs=0.01) and k_s == pytest.approx(k_loc, rel=1e-3)
+
+
+def test_default_eta_is_the_shipped_config():
+    """The tool's default η (CLI --eta, ContactSpec) is the one config/scenarios/_common.yaml ships, and every
+    repulsive scenario uses it."""
+    common = yaml.safe_load((SCENARIO_DIR / '_common.yaml').read_text())
+    assert float(common['wall']['repulsive']['eta']) == st.DEFAULT_ETA
+    assert st.ContactSpec('repulsive').eta == st.DEFAULT_ETA
+    repulsive = [n for n in scenario_names() if load_scenario(n).wall.model == 'repulsive']
+    assert len(repulsive) >= 7
+    for name in repulsive:
+        assert load_scenario(name).wall.eta == st.DEFAULT_ETA, name
 
 
 # ---------------------------------------------------------------------------------------------
@@ -245,8 +273,8 @@ def test_repulsive_linearisation_predicts_which_phase_of_const_step_bounces():
     """η = 1.25e-5 (10 N at 10 mm): the tool says stable at 10 N (k_loc = 3250 N/m) but unstable at 20 N
     (k_loc = 7918 N/m); const_step settles to 10 N (±0.01) before the step and bounces (loses contact, peaks > 100 N)
     after it. η = 1.3e-4 is stable at both forces (spectral radius 0.96 at 20 N: slow) and has settled to 20 N
-    (±0.01) by t = 7.5 s."""
-    for eta, stable_after in ((1.25e-5, False), (1.3e-4, True)):
+    (±0.01) by t = 7.5 s, and so is the shipped η = 2e-3 (0.92 at 20 N)."""
+    for eta, stable_after in ((1.25e-5, False), (PREVIOUS_ETA, True), (st.DEFAULT_ETA, True)):
         verdicts = []
         for force in (10.0, 20.0):
             spec = st.ContactSpec('repulsive', eta=eta)
@@ -264,46 +292,89 @@ def test_repulsive_linearisation_predicts_which_phase_of_const_step_bounces():
             assert fy[t >= 6.0].min() < 1e-3 and fy[t >= 6.0].max() > 100.0
 
 
+def contact_growth_ratio(eta, force):
+    """(simulated, predicted) per-step ratio of |F - F_d| for const_step's arm started in contact 20 µm off the
+    repulsive equilibrium at ``force`` (window maxima 0.2-0.6 s vs 1.0-1.4 s) and the linearised spectral radius."""
+    spec = st.ContactSpec('repulsive', eta=eta)
+    w = st.scenario_mobility('const_step', spec, force)[0]
+    k_loc, _, delta = spec.linearise(force)
+    rho = st.spectral_radius(st.force_axis_discrete_matrix(w, KFP, KFD, k_loc, 0.0, T))
+    sc = wall_variant(0, model='repulsive', eta=eta, duration=1.4,
+                      initial_pose=[0.0, 0.8 + delta + 2e-5, 1.0, 0.0, 0.0, '-pi'],
+                      force_reference={'axis': 'y', 'terms': [{'type': 'constant', 'value': force}]})
+    err = np.abs(HeadlessSimulation(sc).run()[:, COL['fy']] - force)
+    return (err[100:140].max() / err[20:60].max()) ** (1 / 80), rho
+
+
 def test_repulsive_field_is_stable_only_below_a_force_limit():
-    """The shipped field (η = 1.3e-4) stiffens as F_d rises: the tool's largest stable operating force is ≈ 23 N.
-    Started in contact 20 µm off the equilibrium, the simulated per-step ratio of |F - F_d| equals the linearised
-    spectral radius within 0.005 at 20 N (0.966, decays) and 26 N (1.03, grows). const_ramp (F_d = 10 + t) crosses
-    the limit at t ≈ 13 s: |F - F_d| stays < 0.01 N up to 13 s (the ramp lag K_fd/(w K_fp k_loc) ≈ 0.005 N) and has
-    grown above 0.1 N in the last second."""
-    spec = st.ContactSpec('repulsive')
-    f_max = st.max_stable_force(st.scenario_mobility('const_step', spec, 23.0)[0], KFP, KFD, 1.3e-4)
+    """The previously shipped field (η = 1.3e-4, given explicitly) stiffens as F_d rises: the tool's largest stable
+    operating force is ≈ 23 N. Started in contact 20 µm off the equilibrium, the simulated per-step ratio of
+    |F - F_d| equals the linearised spectral radius within 0.005 at 20 N (0.966, decays) and 26 N (1.03, grows).
+    const_ramp (F_d = 10 + t) with that η crosses the limit at t ≈ 13 s: |F - F_d| stays < 0.01 N up to 13 s (the
+    ramp lag K_fd/(w K_fp k_loc) ≈ 0.005 N) and has grown above 0.1 N in the last second. This is why η = 2e-3 is
+    shipped (next test)."""
+    spec = st.ContactSpec('repulsive', eta=PREVIOUS_ETA)
+    f_max = st.max_stable_force(st.scenario_mobility('const_step', spec, 23.0)[0], KFP, KFD, PREVIOUS_ETA)
     assert 22.0 < f_max < 24.5
     for force in (20.0, 26.0):
-        w = st.scenario_mobility('const_step', spec, force)[0]
-        k_loc, _, delta = spec.linearise(force)
-        rho = st.spectral_radius(st.force_axis_discrete_matrix(w, KFP, KFD, k_loc, 0.0, T))
-        sc = wall_variant(0, model='repulsive', duration=1.4,
-                          initial_pose=[0.0, 0.8 + delta + 2e-5, 1.0, 0.0, 0.0, '-pi'],
-                          force_reference={'axis': 'y', 'terms': [{'type': 'constant', 'value': force}]})
-        ts = HeadlessSimulation(sc).run()
-        err = np.abs(ts[:, COL['fy']] - force)
-        ratio = (err[100:140].max() / err[20:60].max()) ** (1 / 80)
+        ratio, rho = contact_growth_ratio(PREVIOUS_ETA, force)
         assert ratio == pytest.approx(rho, abs=0.005), force
-    ts = HeadlessSimulation(load_scenario('const_ramp')).run()
+        assert (ratio < 1.0) == (force < f_max)
+    ts = HeadlessSimulation(eta_variant('const_ramp', PREVIOUS_ETA)).run()
     t, err = ts[:, 0], np.abs(ts[:, COL['fdy']] - ts[:, COL['fy']])
     assert err[(t >= 5.0) & (t < 13.0)].max() < 0.01
     assert err[t >= 19.0].max() > 0.1
 
 
+def test_shipped_repulsive_field_is_stable_over_the_scenarios_force_range():
+    """The shipped η = 2e-3 (config/scenarios/_common.yaml) by the rule that chose it: the smallest η with one
+    significant digit whose delay-0 spectral radius at the const_step contact pose stays <= 0.98 for every F_d in
+    10-30 N (the scenarios use 8-30 N; 1e-3 and 1.5e-3 reach 0.988 and 0.981 at 30 N). Its figures: 0.853 at 10 N,
+    0.916 at 20 N, 0.979 at 30 N, largest stable force ≈ 33 N. With the force one step old it is stable only below
+    ≈ 12 N. Started in contact at 30 N, the headless per-step ratio of |F - F_d| equals the spectral radius within
+    0.005; const_ramp as shipped keeps |F - F_d| < 0.05 N over its last 5 s (F_d = 25-30 N)."""
+    def radii(eta, forces, delay=0):
+        spec = st.ContactSpec('repulsive', eta=eta)
+        out = []
+        for force in forces:
+            w = st.scenario_mobility('const_step', spec, force)[0]
+            out.append(st.spectral_radius(st.force_axis_discrete_matrix(w, KFP, KFD, spec.linearise(force)[0], 0.0,
+                                                                        T, delay)))
+        return np.array(out)
+
+    forces = np.arange(8.0, 30.5, 1.0)
+    rho = radii(st.DEFAULT_ETA, forces)
+    assert rho.max() <= 0.98 and np.all(np.diff(rho) > 0)  # worst at 30 N
+    np.testing.assert_allclose(rho[np.isin(forces, (10.0, 20.0, 30.0))], [0.853, 0.916, 0.979], atol=1e-3)
+    for smaller in (1e-3, 1.5e-3):  # the rule picks 2e-3: the next smaller candidates miss it at 30 N
+        assert radii(smaller, [30.0])[0] > 0.98, smaller
+    w30 = st.scenario_mobility('const_step', st.ContactSpec('repulsive'), 30.0)[0]
+    assert 33.0 < st.max_stable_force(w30, KFP, KFD, st.DEFAULT_ETA) < 34.0
+    assert 11.5 < st.max_stable_force(w30, KFP, KFD, st.DEFAULT_ETA, delay_steps=1) < 12.5
+    ratio, rho30 = contact_growth_ratio(st.DEFAULT_ETA, 30.0)
+    assert ratio == pytest.approx(rho30, abs=0.005) and ratio < 1.0
+    ts = HeadlessSimulation(load_scenario('const_ramp')).run()
+    t, err = ts[:, 0], np.abs(ts[:, COL['fdy']] - ts[:, COL['fy']])
+    assert err[t >= 15.0].max() < 0.05
+
+
 def test_one_step_force_delay_destabilises_const_step_as_shipped():
-    """const_step as shipped (repulsive η = 1.3e-4): with the force 1 step old the tool puts k_loc(20 N) = 4263 N/m
-    above k_max(delay 1) ≈ 1890 N/m (and k_loc(10 N) = 1842 N/m just below it), so the loop must bounce after the
-    step to 20 N; the headless run with a delayed sensor does (loses contact, peaks > 100 N), while without delay it
-    settles (±0.05 N by t = 7 s; spectral radius 0.97 at 20 N, so it is slow)."""
+    """const_step as shipped (repulsive η = 2e-3): with the force 1 step old the tool puts k_loc(20 N) = 2990 N/m
+    above k_max(delay 1) ≈ 1860 N/m (and k_loc(10 N) = 1586 N/m below it: spectral radius 0.976), so the loop settles
+    at 10 N but must bounce after the step to 20 N; the headless run with a delayed sensor does (F within ±0.05 N of
+    10 N over 3-5 s, then loses contact and peaks > 100 N), while without delay it settles (±0.01 N by t = 6.5 s;
+    spectral radius 0.92 at 20 N)."""
     spec = st.ContactSpec('repulsive')
-    w20 = st.scenario_mobility('const_step', spec, 20.0)[0]
-    k20 = spec.linearise(20.0)[0]
+    w10, w20 = (st.scenario_mobility('const_step', spec, f)[0] for f in (10.0, 20.0))
+    k10, k20 = spec.linearise(10.0)[0], spec.linearise(20.0)[0]
+    assert k10 < st.max_stable_stiffness(w10, KFP, KFD, 0.0, T, 1)
     assert st.max_stable_stiffness(w20, KFP, KFD, 0.0, T, 1) < k20 < st.max_stable_stiffness(w20, KFP, KFD, 0.0, T, 0)
     for delay in (0, 1):
         ts = delay_sensor(HeadlessSimulation(load_scenario('const_step').with_duration(7.5)), delay).run()
         t, fy = ts[:, 0], ts[:, COL['fy']]
+        assert np.max(np.abs(fy[(t >= 3.0) & (t < 5.0)] - 10.0)) < 0.05
         if delay == 0:
-            assert np.max(np.abs(fy[t >= 7.0] - 20.0)) < 0.05
+            assert np.max(np.abs(fy[t >= 6.5] - 20.0)) < 0.01
         else:
             assert fy[t >= 6.0].min() < 1e-3 and fy[t >= 6.0].max() > 100.0
 
@@ -325,8 +396,8 @@ def test_impact_peak_estimates(w_contact):
 @pytest.mark.parametrize('model', ['repulsive', 'spring_damper'])
 def test_step_overshoot_matches_reduced_model(model):
     """The force spike at the F_d step (10 -> 20 N at t = 5 s) of const_step equals the reduced 1-D sampled loop's
-    peak (started at the 10 N equilibrium, w at the 15 N contact pose) within 3 %: repulsive η = 1.3e-4 (the scenario
-    as shipped) and spring_damper k = 1e4, d = 50."""
+    peak (started at the 10 N equilibrium, w at the 15 N contact pose) within 3 %: repulsive η = 2e-3 (the scenario
+    as shipped; 28.3 N) and spring_damper k = 1e4, d = 50 (26.0 N)."""
     spec = st.ContactSpec(model, 1e4, 50.0)
     w = st.scenario_mobility('const_step', spec, 15.0)[0]
     reduced = st.simulate_force_axis(w, KFP, KFD, spec, 20.0, 2.0, spec.linearise(10.0)[2])['force'].max()

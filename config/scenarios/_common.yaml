@@ -32,11 +32,17 @@ wall:
   position: 0.8
   model: repulsive
   repulsive:
-    # The thesis (5.1) gives rho0 = 0.05 m but not eta. eta = 1.3e-4 N m^3 gives 10 N at
-    # rho = 20 mm. Smaller eta moves the equilibrium closer to the wall, where the local
-    # stiffness (~1/rho^4) outgrows what the sampled 100 Hz loop with Table A.3 gains can hold:
-    # 10 N at 5 mm (eta ~ 1.4e-6) bounces at kilonewtons; 20 mm converges cleanly.
-    eta: 1.3e-4
+    # The thesis (5.1) gives rho0 = 0.05 m but not eta. eta sets where the equilibrium lies and
+    # so the local stiffness k_loc = -dF/drho (~1/rho^4) that the sampled 100 Hz loop (Table A.3
+    # gains, no delay) must hold: stable for k_loc < ~5000 N/m (python -m hybrid_follower.stability
+    # --contact repulsive --eta ETA --force F; docs/stability.md section 3).
+    # The scenarios use F_d = 8..30 N (const_ramp reaches 30 N). eta = 2e-3 N m^3 is the smallest
+    # one-significant-digit eta whose spectral radius stays <= 0.98 over 10-30 N at the const_step
+    # contact pose: 0.853 at 10 N (rho = 37.2 mm from the wall), 0.916 at 20 N (32.6 mm), 0.979
+    # at 30 N (29.9 mm); stable up to 33.4 N (1.5e-3 gives 0.981 at 30 N). The previous
+    # eta = 1.3e-4 (10 N at 19.9 mm) was stable only for F_d < 23.2 N: const_ramp went unstable
+    # after t ~ 13 s. With the force one step old no eta is stable above ~12.5 N (12.0 N here).
+    eta: 2.0e-3
     rho0: 0.05
     rho_min: 1.0e-3   # below this the field continues along its tangent (finite force at rho -> 0)
   spring_damper: {stiffness: 1.0e4, damping: 50.0}

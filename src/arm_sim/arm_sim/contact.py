@@ -42,7 +42,7 @@ class WallConfig:
     normal: np.ndarray  # unit normal pointing from the robot into the wall
     offset: float  # wall position along the normal [m]
     model: str
-    eta: float = 1.3e-4  # repulsive gain [N m^3]
+    eta: float = 2.0e-3  # repulsive gain [N m^3] (config/scenarios/_common.yaml explains the choice)
     rho0: float = 0.05  # repulsive distance of influence [m]
     rho_min: float = 1e-3  # below this the repulsive field is continued linearly [m]
     stiffness: float = 1e4  # spring_damper k [N/m]

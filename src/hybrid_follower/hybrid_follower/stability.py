@@ -53,7 +53,7 @@ THESIS_KFD = 40.0  # Table A.3, K_fd on y
 DEFAULT_PERIOD = 0.01
 DEFAULT_STIFFNESS = 1e4
 DEFAULT_DAMPING = 50.0
-DEFAULT_ETA = 1.3e-4
+DEFAULT_ETA = 2e-3  # = wall.repulsive.eta of config/scenarios/_common.yaml (checked by test_stability.py)
 DEFAULT_RHO0 = 0.05
 DEFAULT_RHO_MIN = 1e-3
 DEFAULT_FORCE = 10.0
@@ -902,7 +902,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help='wall model (default spring_damper)')
     p.add_argument('--stiffness', type=float, default=DEFAULT_STIFFNESS, help='spring_damper k [N/m] (default 1e4)')
     p.add_argument('--damping', type=float, default=DEFAULT_DAMPING, help='spring_damper d [N s/m] (default 50)')
-    p.add_argument('--eta', type=float, default=DEFAULT_ETA, help='repulsive eta [N m^3] (default 1.3e-4)')
+    p.add_argument('--eta', type=float, default=DEFAULT_ETA, help='repulsive eta [N m^3] (default 2e-3, as shipped)')
     p.add_argument('--rho0', type=float, default=DEFAULT_RHO0, help='repulsive distance of influence [m] '
                    '(default 0.05)')
     p.add_argument('--rho-min', type=float, default=DEFAULT_RHO_MIN, help='repulsive tangent-continuation '
