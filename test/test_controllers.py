@@ -13,17 +13,20 @@ Expectations (a law at rest in contact, wall of stiffness k at y_w, leader at y_
 import copy
 import importlib.util
 import math
+import re
 import sys
 
 import numpy as np
 import pytest
 from arm_sim.config import ConfigError
 from arm_sim.contact import repulsive_force
+from arm_sim.ik import solve_ik
 from arm_sim.model import ArmModel
 from arm_sim.plant import PlantDivergedError
 from conftest import ROOT
 from hybrid_follower.analysis import COL
 from hybrid_follower.controllers import (
+    CONTROLLERS_FILE,
     LAWS,
     BoundedIntegrator,
     controller_parameters,
@@ -34,6 +37,7 @@ from hybrid_follower.controllers import (
 from hybrid_follower.headless import HeadlessSimulation
 from hybrid_follower.hybrid import ALL_CONTROLLERS, HybridController, LeaderMotion
 from hybrid_follower.scenario import load_scenario, scenario_from_dict
+from hybrid_follower.stability import mobility_along_normal
 
 Q_CONTACT = np.array([3.14159265, -2.7369, 0.8489, 3.14159265, 2.8244, -1.5708])
 
@@ -75,14 +79,60 @@ def scaled_model(sc, scale):
 
 
 # --- configuration and factory -------------------------------------------------------------------
+def _tuning_point_from_first_principles(sc, guess):
+    """(X_c, q_c, w, k0) computed without tuning_rule(): the wall distance where the repulsive field
+    gives F_d(0) (bisection on the field itself), its stiffness by a central difference, and the
+    mobility w as the flange's y acceleration per newton pushed along y, from the articulated-body
+    forward dynamics at rest (no mass matrix inverse, no analytical Jacobian)."""
+    wall = sc.wall
+    f0 = float(np.linalg.norm(sc.follower.force_reference.wrench(0.0)[:3]))
+    lo, hi = wall.rho_min, wall.rho0  # the field falls monotonically from rho_min to 0 at rho0
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if repulsive_force(mid, wall.eta, wall.rho0, wall.rho_min) > f0 else (lo, mid)
+    rho = 0.5 * (lo + hi)
+    h = 1e-7
+    k0 = (repulsive_force(rho - h, wall.eta, wall.rho0, wall.rho_min)
+          - repulsive_force(rho + h, wall.eta, wall.rho0, wall.rho_min)) / (2 * h)
+    pose = np.array(sc.leader.trajectory.sample(0.0)[0], dtype=float)
+    pose[:3] = sc.leader.trajectory.center
+    assert np.allclose(wall.normal, [0.0, 1.0, 0.0])
+    pose[1] = wall.offset - rho
+    model = ArmModel(sc.robot)
+    q = solve_ik(model, pose, guess)
+    data = model.new_data()
+    _, p = model.flange_pose(data, q)
+    np.testing.assert_allclose(p, pose[:3], atol=1e-9)
+    zero = np.zeros(6)
+    jac = model.jacobian(data, q)
+    gravity = model.inverse_dynamics(data, q, zero, zero)
+    qdd = model.forward_dynamics(data, q, zero, gravity + jac.T @ np.array([0.0, 1.0, 0, 0, 0, 0]))
+    w = float(jac[1] @ qdd)  # at rest the flange acceleration is J q'' (no J' q' term)
+    return pose, q, w, k0
+
+
 def test_yaml_gains_follow_the_stated_tuning_rule():
-    """controllers.yaml holds what tuning_rule() computes from the default scenario (rounded to 5 digits)."""
+    """controllers.yaml holds what tuning_rule() computes from the default scenario (rounded to 5 digits),
+    and the rule's tuning point (X_c, w, k0) agrees with an independent computation from the model."""
     tune = tuning_inputs()
     sc = load_scenario(tune['scenario'])
-    rule = tuning_rule(ArmModel(sc.robot), sc, np.array(tune['contact_pose_guess'], dtype=float),
-                       float(tune['integral_fraction']))
-    assert rule['w'] == pytest.approx(0.173308, rel=1e-4)
-    assert rule['omega_f2'] == pytest.approx(rule['w'] * 10 * rule['wall_stiffness'])
+    guess = np.array(tune['contact_pose_guess'], dtype=float)
+    rule = tuning_rule(ArmModel(sc.robot), sc, guess, float(tune['integral_fraction']))
+    pose, q_c, w, k0 = _tuning_point_from_first_principles(sc, guess)
+    np.testing.assert_allclose(rule['contact_pose'], pose, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(rule['gain_configuration'], q_c, rtol=0, atol=1e-7)
+    assert rule['w'] == pytest.approx(w, rel=1e-9)
+    assert rule['w'] == pytest.approx(mobility_along_normal(ArmModel(sc.robot), q_c, [0.0, 1.0, 0.0]), rel=1e-9)
+    assert rule['wall_stiffness'] == pytest.approx(k0, rel=1e-6)
+    assert rule['omega_f2'] == pytest.approx(w * sc.follower.control.gains.K_fp[1] * k0, rel=1e-6)
+    # the numbers the file's comments quote are the rule's (they went stale once when the wall changed)
+    text = CONTROLLERS_FILE.read_text()
+    quoted = re.search(r'results of the rule, for reference: X_c = \[0, ([0-9.]+), 1, 0, 0, -pi\], w = ([0-9.]+) 1/kg,'
+                       r'\s*#\s*k0 = ([0-9.]+) N/m, omega_f\^2 = ([0-9.]+) s\^-2, M = ([0-9.]+) kg', text)
+    assert quoted, 'controllers.yaml: the "results of the rule" comment is missing or reworded'
+    expected_values = (pose[1], rule['w'], rule['wall_stiffness'], rule['omega_f2'], rule['mass'])
+    for value, expected in zip(map(float, quoted.groups()), expected_values, strict=True):
+        assert value == pytest.approx(expected, rel=5e-6), 'controllers.yaml comment: stale tuning-point number'
     for law in LAWS:
         params = controller_parameters(variant('circle_step', law).follower.control)
         for name, expected in rule[law].items():
@@ -214,7 +264,7 @@ def test_impedance_families_settle_where_their_spring_and_the_wall_imply(law):
     y_l = ts[-1, COL['yl']]
     expected = _solve_balance(lambda f: y_l - (f - 10.0) / k, sc.wall)
     assert ts[-1, COL['fy']] == pytest.approx(expected, rel=1e-3)
-    assert expected > 12.0  # the leader's y is on the wall plane, the field holds the arm ~18 mm off
+    assert expected > 12.0  # the leader's y is on the wall plane, the field holds the arm ~30-33 mm off
 
 
 @pytest.mark.parametrize('law, force_reference', [('impedance', True), ('impedance', False), ('admittance', True)])
