@@ -1,4 +1,7 @@
-"""Desired task-space trajectories X_d(t) of the leader (thesis 5.2 and 5.6-5.8)."""
+"""Desired task-space trajectories X_d(t) (thesis 5.2 and 5.6-5.8): what the leader tracks.
+
+Pure math in arm_sim (not hybrid_leader) because the simulated world needs them too: the leader
+arm starts on its trajectory (pose and velocity at t = 0)."""
 
 from __future__ import annotations
 

@@ -27,8 +27,8 @@ from arm_sim.euler import rotation_zyx
 from arm_sim.plant import PlantConfig
 from arm_sim.robot_config import RobotConfig
 from arm_sim.task_space import RigidTransform
+from arm_sim.trajectory import Circle, ConstantPose, trajectory_from_dict
 from hybrid_leader.tracking import TrackingGains
-from hybrid_leader.trajectory import Circle, ConstantPose, trajectory_from_dict
 from wall_sensor.sensor import SensorConfig
 
 from hybrid_follower.controllers import controller_parameters

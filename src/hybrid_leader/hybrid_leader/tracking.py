@@ -14,8 +14,7 @@ import numpy as np
 from arm_sim.config import as_mapping, as_positive, as_vector, check_keys
 from arm_sim.model import ArmModel
 from arm_sim.task_space import inverse_dynamics_torque, pose_error, task_state
-
-from hybrid_leader.trajectory import Trajectory
+from arm_sim.trajectory import Trajectory
 
 
 @dataclass(frozen=True)
