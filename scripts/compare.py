@@ -75,7 +75,7 @@ SOURCE_MODULES = [  # the pure code a headless run depends on (node/ROS files ex
     'src/arm_sim/arm_sim/' + f for f in ('config.py', 'contact.py', 'euler.py', 'ik.py', 'model.py', 'plant.py',
                                          'robot_config.py', 'task_space.py')
 ] + ['src/wall_sensor/wall_sensor/sensor.py', 'src/hybrid_leader/hybrid_leader/tracking.py',
-     'src/hybrid_leader/hybrid_leader/trajectory.py'] + [
+     'src/hybrid_leader/arm_sim.trajectory.py'] + [
     'src/hybrid_follower/hybrid_follower/' + f for f in ('analysis.py', 'controllers.py', 'force_reference.py',
                                                          'headless.py', 'hybrid.py', 'scenario.py')]
 # (the wall, sensor, leader and follower configuration enter the key through the merged scenario source)
