@@ -71,13 +71,9 @@ STABLE_MAX_FORCE_N = 500.0
 CONTACT_LOSS_MARK = 0.01  # ↯: bounded, but out of contact > 1 % of the time after 5 s (bouncing)
 LPF_HZ = 20.0
 CONTROLLER_ORDER = ('hybrid_thesis', 'raibert_craig', 'yoshikawa', 'parallel', 'impedance', 'admittance', 'position')
-SOURCE_MODULES = [  # the pure code a headless run depends on (node/ROS files excluded)
-    'src/arm_sim/arm_sim/' + f for f in ('config.py', 'contact.py', 'euler.py', 'ik.py', 'model.py', 'plant.py',
-                                         'robot_config.py', 'task_space.py')
-] + ['src/wall_sensor/wall_sensor/sensor.py', 'src/hybrid_leader/hybrid_leader/tracking.py',
-     'src/hybrid_leader/arm_sim.trajectory.py'] + [
-    'src/hybrid_follower/hybrid_follower/' + f for f in ('analysis.py', 'controllers.py', 'force_reference.py',
-                                                         'headless.py', 'hybrid.py', 'scenario.py')]
+ROS_ONLY = ('_node.py', 'ros_common.py', 'recorder.py', 'graph_runner.py', 'bag_analysis.py', 'bag_repair.py')
+SOURCE_MODULES = sorted(  # the pure code a headless run depends on (ROS glue excluded), for the cache key
+    str(p.relative_to(ROOT)) for p in (ROOT / 'src').glob('*/*/*.py') if not p.name.endswith(ROS_ONLY))
 # (the wall, sensor, leader and follower configuration enter the key through the merged scenario source)
 
 
