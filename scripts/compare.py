@@ -750,7 +750,9 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     p.add_argument('--controllers', default=None, help=f'comma-separated subset of {", ".join(CONTROLLER_ORDER)}')
     p.add_argument('--cases', default=None, help='comma-separated subset of: ' + ', '.join(c.name for c in CASES))
     p.add_argument('--duration', type=float, default=None, help='override every scenario duration [s]')
-    p.add_argument('--out', type=Path, default=ROOT / 'report', help='report folder (default: report/)')
+    p.add_argument('--out', type=Path, default=None,
+                   help='report folder (default: report/; with --quick: runs/compare-quick/, so a smoke run '
+                        'never overwrites the committed report)')
     p.add_argument('--cache', type=Path, default=ROOT / 'runs' / 'compare_cache',
                    help='per-run JSON cache folder (default: runs/compare_cache/)')
     p.add_argument('--jobs', type=int, default=1, help='parallel worker processes for headless runs (default 1)')
@@ -789,7 +791,8 @@ def main(argv: list[str] | None = None) -> int:
     print(f'{len(cases)} cases x {len(controllers)} controllers = {len(cases) * len(controllers)} runs '
           f'({args.mode}); cache {args.cache}; gains {CONTROLLERS_FILE}', file=sys.stderr)
     records = run_matrix(cases, controllers, duration, args.mode, args.cache, max(1, args.jobs), args.force)
-    report = write_report(records, cases, controllers, args.out, raw, args.quick, duration, args.mode)
+    out = args.out or (ROOT / 'runs' / 'compare-quick' if args.quick else ROOT / 'report')
+    report = write_report(records, cases, controllers, out, raw, args.quick, duration, args.mode)
     summary = args.cache / ('summary-quick.json' if args.quick else 'summary.json')
     summary.write_text(json.dumps([{k: v for k, v in r.items() if k not in ('series', 'config')} for r in records],
                                   indent=1, default=str) + '\n')
