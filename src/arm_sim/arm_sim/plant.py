@@ -20,6 +20,14 @@ from arm_sim.robot_config import N_JOINTS
 INTEGRATORS = ('rk4',)
 
 
+def saturate(torque: np.ndarray, limits: np.ndarray | None) -> tuple[np.ndarray, bool]:
+    """Clip to ±limits (the robot's torque_limits); report whether any joint was clipped."""
+    if limits is None:
+        return torque, False
+    clipped = np.clip(torque, -limits, limits)
+    return clipped, bool(np.any(clipped != torque))
+
+
 class PlantDivergedError(ArithmeticError):
     """The simulated state became non-finite (an unstable closed loop or a bad torque)."""
 

@@ -12,21 +12,19 @@ the two bit-comparable.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 from arm_sim.contact import Wall
-from arm_sim.euler import euler_zyx, rotation_zyx
-from arm_sim.ik import solve_ik
 from arm_sim.model import ArmModel
-from arm_sim.plant import ArmPlant
-from arm_sim.task_space import damped_solve, task_state
+from arm_sim.plant import ArmPlant, saturate
+from arm_sim.world import InitialStates, initial_states
 from hybrid_leader.tracking import TrackingController
 from wall_sensor.sensor import ForceTorqueSensor
 
 from hybrid_follower.controllers import make_controller
 from hybrid_follower.hybrid import LeaderObserver
 from hybrid_follower.scenario import Scenario
+
+__all__ = ['TIMESERIES_COLUMNS', 'HeadlessSimulation', 'InitialStates', 'initial_states', 'saturate']
 
 TIMESERIES_COLUMNS: tuple[str, ...] = (
     ('t',)
@@ -39,39 +37,6 @@ TIMESERIES_COLUMNS: tuple[str, ...] = (
     + ('fx', 'fy', 'fz', 'mx', 'my', 'mz')
     + ('fdx', 'fdy', 'fdz', 'mdx', 'mdy', 'mdz')
 )
-
-
-def saturate(torque: np.ndarray, limits: np.ndarray | None) -> tuple[np.ndarray, bool]:
-    """Clip to ±limits; report whether any joint was clipped."""
-    if limits is None:
-        return torque, False
-    clipped = np.clip(torque, -limits, limits)
-    return clipped, bool(np.any(clipped != torque))
-
-
-@dataclass
-class InitialStates:
-    leader_q: np.ndarray
-    leader_qd: np.ndarray
-    follower_q: np.ndarray
-
-
-def initial_states(model: ArmModel, scenario: Scenario) -> InitialStates:
-    """IK for X(0) (follower) and the leader's start (on its trajectory, or at X(0))."""
-    follower_q = solve_ik(model, scenario.initial_pose, scenario.initial_guess)
-    leader = scenario.leader
-    if not leader.start_on_trajectory:
-        return InitialStates(follower_q.copy(), np.zeros(6), follower_q)
-    pose, vel, _ = leader.trajectory.sample(0.0)
-    # The trajectory is given in the follower's world; map it into the leader's base.
-    rot, trans = leader.transform.rotation, leader.transform.translation
-    base_pose = np.concatenate([rot.T @ (pose[:3] - trans), euler_zyx(rot.T @ rotation_zyx(pose[3:]))])
-    q = solve_ik(model, base_pose, leader.initial_guess)
-    data = model.new_data()
-    state = task_state(model.terms(data, q, np.zeros(6)), np.zeros(6))
-    base_vel = np.concatenate([rot.T @ vel[:3], vel[3:]]) if leader.transform.is_identity else np.zeros(6)
-    qd = damped_solve(state.analytical_jacobian, base_vel, 0.0)
-    return InitialStates(q, qd, follower_q)
 
 
 class HeadlessSimulation:

@@ -1,0 +1,177 @@
+"""What the simulated world reads from a scenario file, without any controller configuration.
+
+``arm_sim`` (the plants), ``wall_sensor`` and ``hybrid_leader`` depend only on this module, never
+on ``hybrid_follower``: the package graph stays acyclic (DESIGN section 2). ``hybrid_follower``'s
+:mod:`~hybrid_follower.scenario` builds the full, fully validated :class:`Scenario` on top of it.
+
+Scenario files: ``config/scenarios/*.yaml`` (or any path). ``extends: FILE`` (relative to the file)
+deep-merges the named base first; ``robot_file`` is resolved relative to the file that names it.
+The folder can be moved with the environment variable ``HYBRID_CONFIG_DIR``.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from arm_sim.config import ConfigError, as_mapping, as_positive, as_vector, check_keys, deep_merge, load_yaml
+from arm_sim.contact import WallConfig
+from arm_sim.euler import euler_zyx, rotation_zyx
+from arm_sim.ik import solve_ik
+from arm_sim.model import ArmModel
+from arm_sim.plant import PlantConfig
+from arm_sim.robot_config import RobotConfig
+from arm_sim.task_space import RigidTransform, damped_solve, task_state
+from arm_sim.trajectory import Circle, ConstantPose, trajectory_from_dict
+
+CONFIG_DIR = Path(os.environ.get('HYBRID_CONFIG_DIR', Path(__file__).resolve().parents[3] / 'config'))
+SCENARIO_DIR = CONFIG_DIR / 'scenarios'
+LEADER_STARTS = ('on_trajectory', 'follower_initial_pose')
+
+
+def resolve_scenario_path(name_or_path: str | Path) -> Path:
+    """A name from ``config/scenarios/`` or the path of a scenario file."""
+    path = Path(name_or_path)
+    if path.suffix in ('.yaml', '.yml') or path.exists():
+        if not path.is_file():
+            raise ConfigError(f'scenario file {path} does not exist')
+        return path
+    candidate = SCENARIO_DIR / f'{name_or_path}.yaml'
+    if not candidate.is_file():
+        raise ConfigError(f'unknown scenario {str(name_or_path)!r}: choose one of {scenario_names()} '
+                          'or give a file path')
+    return candidate
+
+
+def scenario_names() -> list[str]:
+    return sorted(p.stem for p in SCENARIO_DIR.glob('*.yaml') if not p.stem.startswith('_'))
+
+
+def _load_merged(path: Path, depth: int = 0) -> dict[str, Any]:
+    if depth > 8:
+        raise ConfigError(f'{path}: extends chain too deep (a cycle?)')
+    data = load_yaml(path)
+    if isinstance(data.get('robot_file'), str):  # relative to the file that names it
+        data['robot_file'] = str((path.parent / data['robot_file']).resolve())
+    base = data.pop('extends', None)
+    if base is None:
+        return data
+    if not isinstance(base, str):
+        raise ConfigError(f'{path}: extends: expected a file name, got {base!r}')
+    return deep_merge(_load_merged((path.parent / base).resolve(), depth + 1), data)
+
+
+def load_scenario_source(name_or_path: str | Path) -> tuple[dict[str, Any], Path]:
+    """The merged mapping of a scenario file and the file's path."""
+    path = resolve_scenario_path(name_or_path)
+    return _load_merged(path), path
+
+
+def transform_from_dict(data: Any, key: str) -> RigidTransform:
+    data = as_mapping(data, key)
+    check_keys(data, key, set(), {'translation', 'rpy'})
+    t = as_vector(data.get('translation', [0.0, 0.0, 0.0]), f'{key}.translation', 3)
+    rpy = as_vector(data.get('rpy', [0.0, 0.0, 0.0]), f'{key}.rpy', 3)  # [roll(x), pitch(y), yaw(z)]
+    return RigidTransform(rotation_zyx(np.array([rpy[2], rpy[1], rpy[0]])), np.array(t))
+
+
+@dataclass(frozen=True)
+class LeaderStart:
+    """Where the leader arm starts: on its desired trajectory or at the follower's X(0)."""
+
+    trajectory: ConstantPose | Circle
+    initial_guess: np.ndarray
+    start_on_trajectory: bool
+    transform: RigidTransform  # leader base -> follower world
+
+    @classmethod
+    def from_dict(cls, data: Any, key: str = 'leader') -> LeaderStart:
+        data = as_mapping(data, key)
+        start = data.get('start', 'on_trajectory')
+        if start not in LEADER_STARTS:
+            raise ConfigError(f'{key}.start: expected one of {list(LEADER_STARTS)}, got {start!r}')
+        for required in ('trajectory', 'initial_guess'):
+            if required not in data:
+                raise ConfigError(f'{key}.{required}: missing required key')
+        return cls(trajectory_from_dict(data['trajectory'], f'{key}.trajectory'),
+                   as_vector(data['initial_guess'], f'{key}.initial_guess', 6), start == 'on_trajectory',
+                   transform_from_dict(data.get('transform', {}), f'{key}.transform'))
+
+
+@dataclass(frozen=True)
+class WorldSpec:
+    """The robot, the wall, the plant, the clock and the initial states of one scenario."""
+
+    robot: RobotConfig
+    robot_file: Path
+    duration: float
+    control_period: float
+    initial_pose: np.ndarray
+    initial_guess: np.ndarray
+    leader_start: LeaderStart
+    wall: WallConfig
+    plant: PlantConfig
+
+    @property
+    def steps(self) -> int:
+        return int(round(self.duration / self.control_period))
+
+    @classmethod
+    def from_source(cls, data: dict[str, Any], base_dir: Path = SCENARIO_DIR) -> WorldSpec:
+        data = as_mapping(data, 'scenario')
+        for required in ('duration_s', 'control_period_s', 'robot_file', 'initial_pose', 'initial_guess',
+                         'leader', 'wall'):
+            if required not in data:
+                raise ConfigError(f'scenario.{required}: missing required key')
+        robot_file = (Path(base_dir) / str(data['robot_file'])).resolve()
+        duration = as_positive(data['duration_s'], 'duration_s')
+        period = as_positive(data['control_period_s'], 'control_period_s')
+        if period > duration:
+            raise ConfigError(f'control_period_s: must not exceed duration_s ({period} > {duration})')
+        return cls(RobotConfig.from_file(robot_file), robot_file, duration, period,
+                   as_vector(data['initial_pose'], 'initial_pose', 6),
+                   as_vector(data['initial_guess'], 'initial_guess', 6),
+                   LeaderStart.from_dict(data['leader']), WallConfig.from_dict(data['wall']),
+                   PlantConfig.from_dict(data.get('plant', {})))
+
+
+def load_world(name_or_path: str | Path) -> tuple[WorldSpec, dict[str, Any]]:
+    """The world of a scenario file and the merged mapping (for the sections other packages read)."""
+    source, path = load_scenario_source(name_or_path)
+    try:
+        return WorldSpec.from_source(source, path.parent), source
+    except ConfigError as exc:
+        raise ConfigError(f'{path.name}: {exc}') from None
+
+
+@dataclass
+class InitialStates:
+    leader_q: np.ndarray
+    leader_qd: np.ndarray
+    follower_q: np.ndarray
+
+
+def initial_states(model: ArmModel, spec: Any) -> InitialStates:
+    """IK for X(0) (follower) and the leader's start (on its trajectory, or at X(0)).
+
+    ``spec`` is a :class:`WorldSpec` or anything with ``initial_pose``, ``initial_guess`` and
+    ``leader_start`` (hybrid_follower's Scenario).
+    """
+    follower_q = solve_ik(model, spec.initial_pose, spec.initial_guess)
+    leader = spec.leader_start
+    if not leader.start_on_trajectory:
+        return InitialStates(follower_q.copy(), np.zeros(6), follower_q)
+    pose, vel, _ = leader.trajectory.sample(0.0)
+    # The trajectory is given in the follower's world; map it into the leader's base.
+    rot, trans = leader.transform.rotation, leader.transform.translation
+    base_pose = np.concatenate([rot.T @ (pose[:3] - trans), euler_zyx(rot.T @ rotation_zyx(pose[3:]))])
+    q = solve_ik(model, base_pose, leader.initial_guess)
+    data = model.new_data()
+    state = task_state(model.terms(data, q, np.zeros(6)), np.zeros(6))
+    base_vel = np.concatenate([rot.T @ vel[:3], vel[3:]]) if leader.transform.is_identity else np.zeros(6)
+    qd = damped_solve(state.analytical_jacobian, base_vel, 0.0)
+    return InitialStates(q, qd, follower_q)
