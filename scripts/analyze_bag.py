@@ -15,7 +15,7 @@ import sys
 from pathlib import Path
 
 from hybrid_follower.analysis import compute_metrics, write_run_outputs
-from hybrid_follower.bag_analysis import BagAnalysisError, status_counters, timeseries_from_bag
+from hybrid_follower.bag_analysis import BagAnalysisError, status_summary, timeseries_from_bag
 from hybrid_follower.scenario import load_scenario
 
 
@@ -39,9 +39,12 @@ def main(argv: list[str] | None = None) -> int:
     except BagAnalysisError as exc:
         print(f'error: {exc}', file=sys.stderr)
         return 1
-    dropped, saturated = status_counters(args.bag, [args.follower])
+    counters = status_summary(args.bag, [args.follower])
     metrics = compute_metrics(ts, scenario, mode=info.get('mode', 'bag'), wall_time_s=float('nan'),
-                              dropped_messages=dropped, saturated_steps=saturated)
+                              dropped_messages=counters['dropped_messages'],
+                              saturated_steps=counters['saturated_steps'])
+    metrics['dropped_by_reason'] = counters['dropped_by_reason']
+    metrics['safety_steps'] = counters['safety_steps']
     out = args.out or args.bag.parent / 'analysis'
     write_run_outputs(ts, scenario, out, metrics, plots=not args.no_plots)
     print(json.dumps(metrics, indent=2))

@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import shutil
 import sys
 import time
 from datetime import datetime
@@ -56,16 +57,29 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     return p.parse_args(argv)
 
 
-def check_writable(folder: Path) -> None:
-    """Fail before the run, not in the middle of it."""
-    folder.mkdir(parents=True, exist_ok=True)
+def check_writable(folder: Path, needed_bytes: int = 0) -> None:
+    """Fail before the run, not in the middle of it: the folder (and, in graph modes, its bag/ and
+    logs/ subfolders) must be creatable and writable, and the file system must have ``needed_bytes``
+    free (graph modes: the estimated bag size with a margin)."""
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise SystemExit(f'error: output folder {folder} cannot be created ({exc.strerror})') from None
     probe = folder / '.write_probe'
     try:
         probe.write_bytes(b'0' * 1024 * 1024)
+        if needed_bytes:
+            (folder / '.write_probe_dir').mkdir(exist_ok=True)
+            (folder / '.write_probe_dir').rmdir()
     except OSError as exc:
         raise SystemExit(f'error: output folder {folder} is not writable ({exc.strerror})') from None
     finally:
         probe.unlink(missing_ok=True)
+    if needed_bytes:
+        free = shutil.disk_usage(folder).free
+        if free < needed_bytes:
+            raise SystemExit(f'error: output folder {folder} has {free / 1e6:.1f} MB free, the run needs about '
+                             f'{needed_bytes / 1e6:.1f} MB (bag and logs); free space or choose another --out')
 
 
 def run_headless(scenario: Scenario, out_dir: Path, plots: bool) -> dict:
@@ -83,7 +97,11 @@ def run_one(name: str, mode: str, duration: float | None, out_dir: Path, plots: 
     scenario = load_scenario(name)
     if duration is not None:
         scenario = scenario.with_duration(duration)
-    check_writable(out_dir)
+    if mode == 'headless':
+        check_writable(out_dir)
+    else:
+        from hybrid_follower.graph_runner import estimate_bag_bytes
+        check_writable(out_dir, estimate_bag_bytes(scenario.steps, max(followers, 1)))
     if mode != 'headless' and (out_dir / 'bag').exists():
         raise ConfigError(f'{out_dir / "bag"} exists already: choose another --out folder')
     if mode == 'headless':

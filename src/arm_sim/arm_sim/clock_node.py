@@ -3,7 +3,7 @@
     python -m arm_sim.clock_node --ros-args -p period:=0.01 -p steps:=2000 \\
         -p plants:="['leader', 'follower']" -p expected_clock_subscribers:=2
 
-Parameters (read-only, validated at start-up)
+Parameters (read-only, validated at start-up; unknown ones or a wrong type are refused, naming the key)
     ``period`` (double, s)               control period T (must equal the scenario's)
     ``steps`` (int >= 1)                 control steps to run (t_0 .. t_{steps-1} are answered)
     ``plants`` (string[])                namespaces of the plants ('leader', '/follower', ...)
@@ -45,6 +45,7 @@ from arm_sim.ros_common import (
     MessageError,
     declare,
     period_ns,
+    reject_unknown_parameters,
     require,
     run_node,
     step_index,
@@ -68,6 +69,7 @@ class LockstepClock(Node):
         self.step_timeout = declare(self, 'step_timeout_s', 10.0, 'Fail if one step takes longer than this (wall)')
         self.start_only = declare(self, 'start_only', False,
                                   'Realtime: publish t_0 when ready (start signal), then finish')
+        reject_unknown_parameters(self)
         require(isinstance(self.period, float), 'period', f'expected a double, got {self.period!r}')
         try:
             period_ns(self.period)

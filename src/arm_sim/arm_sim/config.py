@@ -37,17 +37,27 @@ def _eval_expr(node: ast.AST) -> float:
     raise ValueError('unsupported expression')
 
 
+MAX_EXPRESSION_LENGTH = 100  # characters; deeper expressions would exhaust the parser's recursion
+
+
 def as_float(value: Any, key: str) -> float:
     """A finite number; strings such as ``-pi`` or ``pi/2`` are accepted (numbers, pi, + - * /)."""
     if isinstance(value, bool):
         raise ConfigError(f'{key}: expected a number, got {value!r}')
     if isinstance(value, (int, float)):
-        out = float(value)
-    elif isinstance(value, str):
         try:
-            out = _eval_expr(ast.parse(value.strip(), mode='eval').body)
-        except (SyntaxError, ValueError, ZeroDivisionError):
-            raise ConfigError(f"{key}: expected a number or an expression like '-pi/2', got {value!r}") from None
+            out = float(value)
+        except OverflowError:  # an integer beyond the float range
+            raise ConfigError(f'{key}: expected a finite number, got {value!r}') from None
+    elif isinstance(value, str):
+        text = value.strip()
+        try:
+            if len(text) > MAX_EXPRESSION_LENGTH:
+                raise ValueError('expression too long')
+            out = _eval_expr(ast.parse(text, mode='eval').body)
+        except (SyntaxError, ValueError, ZeroDivisionError, OverflowError, RecursionError, MemoryError):
+            shown = value if len(value) <= 40 else value[:40] + '...'
+            raise ConfigError(f"{key}: expected a number or an expression like '-pi/2', got {shown!r}") from None
     else:
         raise ConfigError(f'{key}: expected a number, got {type(value).__name__} {value!r}')
     if not math.isfinite(out):
@@ -89,15 +99,20 @@ def as_mapping(value: Any, key: str) -> Mapping[str, Any]:
     return value
 
 
+def _key_name(k: Any) -> str:
+    """A key as it appears in a message: plain if printable on one line, else its repr."""
+    return k if isinstance(k, str) and k and k.isprintable() and k.strip() == k else repr(k)
+
+
 def check_keys(section: Mapping[str, Any], key: str, required: set[str], optional: set[str] = frozenset()) -> None:
     """Refuse unknown keys (typos must not be silently ignored) and name missing ones."""
-    missing = sorted(required - set(section))
+    missing = sorted(required - set(section), key=str)
     if missing:
         raise ConfigError(f"{key}.{missing[0]}: missing required key (section '{key}' needs {sorted(required)})")
-    unknown = sorted(set(section) - required - set(optional))
+    unknown = sorted(set(section) - required - set(optional), key=str)  # YAML keys need not be strings
     if unknown:
-        allowed = sorted(required | set(optional))
-        raise ConfigError(f'{key}.{unknown[0]}: unknown key (allowed: {allowed})')
+        allowed = sorted(required | set(optional), key=str)
+        raise ConfigError(f'{key}.{_key_name(unknown[0])}: unknown key (allowed: {allowed})')
 
 
 def choice(value: Any, key: str, options: tuple[str, ...]) -> str:
@@ -107,11 +122,15 @@ def choice(value: Any, key: str, options: tuple[str, ...]) -> str:
 
 
 def load_yaml(path: str | Path) -> dict[str, Any]:
-    path = Path(path)
     try:
+        path = Path(path)
         text = path.read_text()
     except OSError as exc:
         raise ConfigError(f'{path}: cannot read ({exc.strerror})') from None
+    except (ValueError, TypeError) as exc:  # e.g. a NUL byte in the name
+        raise ConfigError(f'{path!r}: not a usable file name ({exc})') from None
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f'{path}: not a text file ({exc.reason})') from None
     try:
         data = yaml.safe_load(text)
     except yaml.YAMLError as exc:

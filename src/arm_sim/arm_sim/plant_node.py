@@ -12,6 +12,9 @@ Parameters (read-only, validated at start-up; a bad value names the parameter an
     ``joint_name_prefix``       joint names are ``<prefix>1..6``; '' (default) = '<arm>_joint_'
     ``clock_mode`` (string)     'lockstep' (default) or 'realtime'
     ``steps`` (int)             realtime only: exit 0 after this many periods (0, default: run until stopped)
+    ``command_timeout_periods`` (int)  realtime only: with no new command for this many periods the
+                                plant applies its own hold (default 10; 0 = hold the last torque forever)
+    Unknown parameters are refused (the node names them and exits 1).
 
 Topics (relative, i.e. in the node's namespace)
     sub ``joint_command``    sensor_msgs/JointState: ``effort`` = joint torque [N m], ``header.stamp`` =
@@ -38,8 +41,11 @@ Lockstep protocol (deterministic; the coordinator is :mod:`arm_sim.clock_node`)
        arrived. The plant receives that command and that clock on different subscriptions, so their
        order is not guaranteed: if ``/clock`` t_{k+1} arrives before the command t_k, the plant
        remembers the clock and publishes state t_{k+1} as soon as it has stepped (rule 1 again).
-    A command whose stamp is not the current step, or that is malformed (not 6 finite efforts, other
-    joint names), is dropped and counted (``dropped``; warnings throttled); it never moves the plant.
+    A command whose stamp is not the current step (reason ``stamp_backwards`` / ``stamp_future``), or
+    that is malformed (not 6 finite efforts, joint names that are not a permutation of this arm's;
+    reordered names are reordered), is dropped and counted per reason (``dropped``,
+    ``dropped_by_reason``, reasons of ``arm_sim.validation``; warnings throttled per reason); it
+    never moves the plant.
     The sequence of torques a plant integrates is therefore exactly the commanded sequence, whatever
     the message interleaving, which is what makes the graph bit-identical to the headless loop.
 
@@ -53,6 +59,11 @@ Realtime (``clock_mode: realtime``)
     the real state -> command latency, not a whole extra period. Stamps are still k T from the
     plant's start. Commands older than the latest applied one, or stamped in the future, are
     dropped and counted.
+    Command watchdog: if no new command has arrived for ``command_timeout_periods`` periods (the
+    controller died or its inputs went stale), the plant stops holding the last torque and applies
+    its own safe hold, ``arm_sim.hold.joint_hold_torque``: gravity/Coriolis compensation plus a
+    mass-scaled joint spring-damper to the configuration where the hold began (a brake), counted in
+    ``held_periods``. The next command ends it. Lockstep never needs it (the plant waits).
 
 Dependency note: the scenario schema (``load_scenario``) and the initial-state solver
 (``initial_states``, which needs the leader's trajectory) live in ``hybrid_follower``, so this node
@@ -74,6 +85,7 @@ from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from arm_sim.contact import Wall
+from arm_sim.hold import joint_hold_torque
 from arm_sim.model import ArmModel
 from arm_sim.plant import ArmPlant
 from arm_sim.robot_config import N_JOINTS
@@ -82,13 +94,14 @@ from arm_sim.ros_common import (
     CLOCK_TOPIC,
     COMMAND_QOS,
     STATE_QOS,
+    DropCounter,
     MessageError,
-    as_vector,
-    check_names,
     declare,
     float_array,
     joint_state,
+    joint_state_vectors,
     latest_only,
+    reject_unknown_parameters,
     require,
     run_node,
     step_index,
@@ -114,13 +127,18 @@ class PlantNode(Node):
         clock_mode = declare(self, 'clock_mode', 'lockstep', "'lockstep' (advance on /clock + command) or 'realtime'")
         self.realtime_steps = declare(self, 'steps', 0,
                                       'realtime: stop after this many periods (0 = run until stopped)')
+        self.command_timeout = declare(self, 'command_timeout_periods', 10,
+                                       'realtime: own hold after this many periods without a new command (0 = never)')
         require(isinstance(self.realtime_steps, int) and self.realtime_steps >= 0, 'steps',
                 f'expected an integer >= 0, got {self.realtime_steps!r}')
+        require(isinstance(self.command_timeout, int) and self.command_timeout >= 0, 'command_timeout_periods',
+                f'expected an integer >= 0, got {self.command_timeout!r}')
         self.finished = False
         arm = arm or self.get_namespace().rstrip('/').rsplit('/', 1)[-1]
         require(arm in ARMS, 'arm',
                 f'expected one of {list(ARMS)}, got {arm!r} (set it, or run in namespace /leader or /follower)')
         require(clock_mode in CLOCK_MODES, 'clock_mode', f'expected one of {list(CLOCK_MODES)}, got {clock_mode!r}')
+        reject_unknown_parameters(self)
         if scenario is None:
             require(bool(scenario_file), 'scenario_file', 'required (a scenario name or a file path)')
             scenario = load_scenario(scenario_file)
@@ -130,6 +148,8 @@ class PlantNode(Node):
         self.joint_names = [f'{prefix or arm + "_joint_"}{i}' for i in range(1, N_JOINTS + 1)]
 
         model = ArmModel(scenario.robot)
+        self.model = model
+        self._hold_data = model.new_data()
         init = initial_states(model, scenario)
         if arm == 'leader':
             self.plant = ArmPlant(model, init.leader_q, init.leader_qd, None, scenario.plant)
@@ -137,7 +157,9 @@ class PlantNode(Node):
             self.plant = ArmPlant(model, init.follower_q, None, Wall(scenario.wall), scenario.plant)
 
         self.k = 0  # the step whose state the plant holds
-        self.dropped = 0
+        self._drops = DropCounter(self.get_logger())
+        self.held_periods = 0  # realtime: periods under the plant's own hold (command watchdog)
+        self._hold_reference: np.ndarray | None = None
         self._published_k = -1
         self._clock_k = -1  # latest step announced on /clock
         self._latest_command: np.ndarray | None = None  # realtime zero-order hold
@@ -166,7 +188,7 @@ class PlantNode(Node):
         try:
             k = step_index(msg.clock, self.period)
         except MessageError as exc:
-            self._drop(f'/clock: {exc}')
+            self._drops(exc.reason, f'/clock: {exc}')
             return
         self._clock_k = max(self._clock_k, k)
         self._publish_if_due()
@@ -178,21 +200,26 @@ class PlantNode(Node):
     def _on_command(self, msg: JointState) -> None:
         try:
             k = step_index(msg.header.stamp, self.period)
-            tau = as_vector(msg.effort, N_JOINTS, 'joint_command.effort')
-            check_names(msg, self.joint_names)
+            (tau,) = joint_state_vectors(msg, self.joint_names, ('effort',), 'joint_command')
         except MessageError as exc:
-            self._drop(f'joint_command: {exc}')
+            self._drops(exc.reason, f'joint_command: {exc}')
             return
         if self.clock_mode == 'realtime':
             if k < self._latest_command_k or k > self.k:
-                self._drop(f'joint_command for step {k} out of order (latest {self._latest_command_k}, now {self.k})')
+                self._drops('stamp_backwards' if k < self._latest_command_k else 'stamp_future',
+                            f'joint_command for step {k} out of order (latest {self._latest_command_k}, now {self.k})')
                 return
             if self._latest_command_k < k == self.k:
                 self._pending_offset = time.monotonic() - self._published_at
             self._latest_command, self._latest_command_k = tau, k
+            if self._hold_reference is not None:
+                self._hold_reference = None
+                self.get_logger().info(f'command for step {k} arrived: own hold ended')
             return
         if k != self.k or self._published_k != self.k:
-            self._drop(f'joint_command for step {k}, but the plant is at step {self.k}')
+            self._drops('stamp_backwards' if k < self.k else 'stamp_future',
+                        f'joint_command for step {k}, but the plant is at step {self.k}'
+                        + ('' if self._published_k == self.k else ' (state not published yet)'))
             return
         self.plant.step(tau, self.period)
         self.k += 1
@@ -204,7 +231,9 @@ class PlantNode(Node):
             held = self.plant.tau
             new = self._latest_command
             offset = self._pending_offset
-            if new is None:
+            if self.command_timeout and self.k - self._latest_command_k > self.command_timeout:
+                self._own_hold()
+            elif new is None:
                 self.plant.step(held, self.period)
             elif offset is None:
                 self.plant.step(new, self.period)  # no command for this step: keep holding the latest
@@ -241,9 +270,23 @@ class PlantNode(Node):
         self._published_k = self.k
         self._published_at = time.monotonic()
 
-    def _drop(self, reason: str) -> None:
-        self.dropped += 1
-        self.get_logger().warning(f'dropped ({self.dropped} so far): {reason}', throttle_duration_sec=1.0)
+    def _own_hold(self) -> None:
+        """Command watchdog (realtime): one period under the plant's own joint hold."""
+        p = self.plant
+        if self._hold_reference is None:
+            self._hold_reference = p.q.copy()
+            self.get_logger().warning(f'no command since step {self._latest_command_k} ({self.command_timeout} '
+                                      'periods): applying the plant\'s own hold until a command arrives')
+        p.step(joint_hold_torque(self.model, self._hold_data, p.q, p.qd, self._hold_reference), self.period)
+        self.held_periods += 1
+
+    @property
+    def dropped(self) -> int:
+        return self._drops.total
+
+    @property
+    def dropped_by_reason(self) -> dict[str, int]:
+        return dict(self._drops.by_reason)
 
 
 def main(args: list[str] | None = None) -> int:

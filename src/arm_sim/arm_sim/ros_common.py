@@ -40,6 +40,7 @@ from __future__ import annotations
 
 import array
 import math
+import time
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -53,7 +54,11 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
+from arm_sim import validation
 from arm_sim.robot_config import N_JOINTS
+from arm_sim.validation import DROP_REASONS, MessageError, new_counts
+
+__all__ = ['DROP_REASONS', 'MessageError']  # re-exported: the nodes import them from here
 
 HISTORY_DEPTH = 1000
 """Writer history of the data topics (see the module docstring)."""
@@ -100,10 +105,6 @@ class ParameterError(ValueError):
     """A node parameter is invalid at start-up; the message starts with the parameter's name."""
 
 
-class MessageError(ValueError):
-    """An incoming message is malformed (wrong length, non-finite value, off-grid stamp)."""
-
-
 # --- time ------------------------------------------------------------------------------------
 
 def period_ns(period: float) -> int:
@@ -121,7 +122,8 @@ def stamp_from_ns(ns: int) -> Time:
 
 
 def stamp_to_ns(stamp: Time) -> int:
-    return stamp.sec * 1_000_000_000 + stamp.nanosec
+    """A message stamp as integer nanoseconds (:class:`MessageError` ``stamp_off_grid`` if malformed)."""
+    return validation.stamp_ns(stamp.sec, stamp.nanosec)
 
 
 def step_stamp(k: int, period: float) -> Time:
@@ -131,11 +133,7 @@ def step_stamp(k: int, period: float) -> Time:
 
 def step_index(stamp: Time, period: float) -> int:
     """The control step a stamp names. Raises :class:`MessageError` if it is not on the grid."""
-    ns, pns = stamp_to_ns(stamp), period_ns(period)
-    k, rem = divmod(ns, pns)
-    if rem:
-        raise MessageError(f'stamp {ns} ns is not a multiple of the control period ({pns} ns)')
-    return k
+    return validation.step_of(stamp_to_ns(stamp), period_ns(period))
 
 
 def step_time(k: int, period: float) -> float:
@@ -152,12 +150,7 @@ def float_array(values: np.ndarray | Sequence[float]) -> array.array:
 
 def as_vector(field: Any, length: int = N_JOINTS, what: str = 'vector') -> np.ndarray:
     """A message ``float64[]`` field as a float64 array; :class:`MessageError` unless ``length`` finite values."""
-    out = np.array(field, dtype=np.float64)
-    if out.shape != (length,):
-        raise MessageError(f'{what}: expected {length} values, got {out.size}')
-    if not np.all(np.isfinite(out)):
-        raise MessageError(f'{what}: non-finite value')
-    return out
+    return validation.vector(field, length, what)
 
 
 def joint_state(stamp: Time, names: Sequence[str], position: np.ndarray | None = None,
@@ -177,7 +170,14 @@ def joint_state(stamp: Time, names: Sequence[str], position: np.ndarray | None =
 def check_names(msg: JointState, names: Sequence[str]) -> None:
     """Joint names, when given, must be ours in our order (an empty list means 'in order')."""
     if len(msg.name) and list(msg.name) != list(names):
-        raise MessageError(f'joint names {list(msg.name)} differ from the expected {list(names)}')
+        raise MessageError('names', f'joint names {list(msg.name)} differ from the expected {list(names)}')
+
+
+def joint_state_vectors(msg: JointState, names: Sequence[str], fields: Sequence[str],
+                        what: str = 'joint_states') -> list[np.ndarray]:
+    """The requested fields of a JointState, validated and reordered by joint name (see ``validation``)."""
+    out = validation.joint_vectors(msg.name, {f: getattr(msg, f) for f in fields}, names, what)
+    return [out[f] for f in fields]
 
 
 def wrench_vector(wrench: Any) -> np.ndarray:
@@ -193,11 +193,49 @@ def set_wrench(wrench: Any, values: np.ndarray) -> None:
     wrench.torque.x, wrench.torque.y, wrench.torque.z = v[3], v[4], v[5]
 
 
+# --- dropped messages ---------------------------------------------------------------------------
+
+class DropCounter:
+    """Counts dropped messages per reason (:data:`DROP_REASONS`) and logs them, throttled per reason.
+
+    ``total`` and ``by_reason`` are what the nodes expose (``node.dropped``, ``node.dropped_by_reason``).
+    The first drop of each reason is logged at once, later ones at most every ``throttle_s`` seconds,
+    with the running count of that reason.
+    """
+
+    def __init__(self, logger: Any, throttle_s: float = 1.0) -> None:
+        self.logger = logger
+        self.throttle_s = throttle_s
+        self.total = 0
+        self.by_reason = new_counts()
+        self._logged: dict[str, float] = {}
+
+    def __call__(self, reason: str, detail: str) -> None:
+        if reason not in self.by_reason:
+            raise ValueError(f'unknown drop reason {reason!r}')
+        self.total += 1
+        self.by_reason[reason] += 1
+        now = time.monotonic()
+        last = self._logged.get(reason)
+        if last is None or now - last >= self.throttle_s:
+            self._logged[reason] = now
+            self.logger.warning(f'dropped [{reason}] ({self.by_reason[reason]} for this reason, '
+                                f'{self.total} in all): {detail}')
+
+    def exc(self, exc: MessageError) -> None:
+        self(exc.reason, str(exc))
+
+
 # --- parameters --------------------------------------------------------------------------------
 
-def declare(node: Node, name: str, default: Any, description: str, read_only: bool = True) -> Any:
-    """Declare one parameter with a description and return its value (override or default)."""
-    descriptor = ParameterDescriptor(description=description, read_only=read_only)
+def declare(node: Node, name: str, default: Any, description: str, read_only: bool = True,
+            dynamic_typing: bool = False) -> Any:
+    """Declare one parameter with a description and return its value (override or default).
+
+    ``dynamic_typing``: accept any type (e.g. an integer for a double) and leave the check to the
+    node's own validation, which names the expected form.
+    """
+    descriptor = ParameterDescriptor(description=description, read_only=read_only, dynamic_typing=dynamic_typing)
     return node.declare_parameter(name, default, descriptor).value
 
 
@@ -207,28 +245,53 @@ def require(condition: bool, name: str, message: str) -> None:
         raise ParameterError(f"parameter '{name}': {message}")
 
 
+def reject_unknown_parameters(node: Node) -> None:
+    """Refuse to start on a parameter override (``-p``, ``--params-file``, ``parameter_overrides``)
+    that this node does not declare: a typo must not be silently ignored.
+
+    Call it after every ``declare``. Note that a ``/**`` (wildcard) section of a parameter file
+    applies to every node, so it may only hold keys every node that reads the file declares.
+    """
+    declared = set(node._parameters)  # rclpy keeps declared parameters here (no public accessor)
+    overrides = getattr(node, '_parameter_overrides', {})  # likewise for the overrides
+    unknown = sorted(set(overrides) - declared)
+    if unknown:
+        raise ParameterError(f"parameter '{unknown[0]}': unknown to node {node.get_name()!r} "
+                             f'(it accepts {sorted(declared - {"use_sim_time"})})')
+
+
+def one_line(text: object) -> str:
+    """An error message on one line (YAML and rcl errors span several)."""
+    return ' '.join(str(text).split())
+
+
 # --- main() ------------------------------------------------------------------------------------
 
 def run_node(factory: Callable[[], Node], args: list[str] | None = None,
              done: Callable[[Node], bool] | None = None) -> int:
     """The ros2/demos ``main()`` idiom, shared by every node of the graph; returns the exit status.
 
-    A ``ValueError`` while the node is constructed (:class:`ParameterError`, ``ConfigError``, an
-    unreachable initial pose) or an rclpy ``ParameterException`` (e.g. an override of the wrong
-    type) is logged and gives status 1: the node refuses to start. The node then
-    spins until shut down, or until ``done(node)`` is true (status ``node.exit_status``). A
-    ``PlantDivergedError`` (an ``ArithmeticError``) while spinning is logged and gives status 1.
-    Finally the node is destroyed and rclpy shut down. Console scripts pass the returned status to
-    ``sys.exit`` (setuptools' wrapper does ``sys.exit(main())``).
+    A ROS argument or parameter file rcl cannot parse, a ``ValueError`` while the node is constructed
+    (:class:`ParameterError`, ``ConfigError``, an unreachable initial pose) or an rclpy
+    ``ParameterException`` (e.g. an override of the wrong type) is logged on one line and gives
+    status 1: the node refuses to start. The node then spins until shut down, or until
+    ``done(node)`` is true (status ``node.exit_status``). A ``PlantDivergedError`` (an
+    ``ArithmeticError``) while spinning is logged and gives status 1. Finally the node is destroyed
+    and rclpy shut down. Console scripts pass the returned status to ``sys.exit`` (setuptools'
+    wrapper does ``sys.exit(main())``).
     """
-    rclpy.init(args=args)
     logger = rclpy.logging.get_logger(getattr(factory, '__name__', 'node'))
+    try:
+        rclpy.init(args=args)
+    except Exception as exc:  # rclpy raises RCLError (not exported) for unparsable arguments / files
+        logger.fatal(f'refusing to start: cannot parse the ROS arguments: {one_line(exc)}')
+        return 1
     node = None
     try:
         try:
             node = factory()
         except (ValueError, ParameterException) as exc:
-            logger.fatal(f'refusing to start: {exc}')
+            logger.fatal(f'refusing to start: {one_line(exc)}')
             return 1
         if done is None:
             rclpy.spin(node)

@@ -4,7 +4,10 @@ The rows are aligned by header stamp on the 10 ms control grid: for step k the f
 ``joint_states``, the leader's ``joint_state_full`` (q, q̇, q̈), the follower's ``joint_command``
 (τ) and ``wrench`` stamped t_k. Poses are recomputed from the joint states with the same model
 code the controller uses, and the wrench (sensor frame) is converted to the thesis's F (world).
-F_d comes from ``/<follower>/status`` when recorded, else from the scenario's profile.
+F_d comes from ``/<follower>/status`` when recorded (the F_d the controller used, after a target
+override, a hold or the force limit), else from the scenario's profile. Status messages carry no
+header: they are matched to steps by their ``[0]`` stamp (k T), the first one per step winning (a
+realtime watchdog may repeat the last one).
 """
 
 from __future__ import annotations
@@ -21,6 +24,16 @@ from wall_sensor.sensor import sensor_to_world
 
 from hybrid_follower.headless import TIMESERIES_COLUMNS
 from hybrid_follower.hybrid import LeaderObserver
+from hybrid_follower.safety import (
+    FLAGS,
+    STATUS_DROPPED_INDEX,
+    STATUS_FD_SLICE,
+    STATUS_FLAG_STEPS_SLICE,
+    STATUS_FLAGS_INDEX,
+    STATUS_LAYOUT,
+    STATUS_REASONS_SLICE,
+    STATUS_SATURATED_INDEX,
+)
 from hybrid_follower.scenario import Scenario
 
 
@@ -44,15 +57,33 @@ def read_messages(bag: Path, topics: list[str]) -> dict[str, dict[int, object]]:
     return out
 
 
+def read_status(bag: Path, topic: str, period: float) -> tuple[dict[int, np.ndarray], np.ndarray | None]:
+    """({step k: first status of that step}, last status received) of one follower's status topic."""
+    store = get_typestore(Stores.ROS2_JAZZY)
+    by_step: dict[int, np.ndarray] = {}
+    last = None
+    with Reader(bag) as reader:
+        conns = [c for c in reader.connections if c.topic == topic]
+        for conn, _ts, raw in reader.messages(connections=conns):
+            data = np.asarray(store.deserialize_cdr(raw, conn.msgtype).data, dtype=float)
+            if data.size == 0 or not np.isfinite(data[0]):
+                continue
+            by_step.setdefault(round(data[0] / period), data)
+            last = data
+    return by_step, last
+
+
 def topic_counts(bag: Path) -> dict[str, int]:
     with Reader(bag) as reader:
         return {c.topic: c.msgcount for c in reader.connections}
 
 
 def timeseries_from_bag(bag: Path, scenario: Scenario, follower: str = 'follower',
-                        leader: str = 'leader') -> np.ndarray:
+                        leader: str = 'leader', partial: bool = False) -> np.ndarray:
+    """Rows = commanded steps. ``partial``: stop at the first step lacking a message (a run that was
+    killed) instead of raising :class:`BagAnalysisError`."""
     topics = [f'/{follower}/joint_states', f'/{follower}/joint_command', f'/{follower}/wrench',
-              f'/{leader}/joint_state_full', f'/{follower}/status']
+              f'/{leader}/joint_state_full']
     msgs = read_messages(bag, topics)
     for needed in topics[:4]:
         if not msgs.get(needed):
@@ -62,7 +93,7 @@ def timeseries_from_bag(bag: Path, scenario: Scenario, follower: str = 'follower
     model = ArmModel(scenario.robot)
     data = model.new_data()
     observer = LeaderObserver(model, scenario.leader.transform, scenario.follower.control.min_cos_theta)
-    status = msgs.get(topics[4], {})
+    status, _ = read_status(bag, f'/{follower}/status', scenario.control_period)
     rows = []
     euler = None
     for stamp in commanded:
@@ -71,6 +102,8 @@ def timeseries_from_bag(bag: Path, scenario: Scenario, follower: str = 'follower
             js, cmd, wr, lf = (msgs[topics[0]][stamp], msgs[topics[1]][stamp], msgs[topics[2]][stamp],
                                msgs[topics[3]][stamp])
         except KeyError as exc:
+            if partial:
+                break
             raise BagAnalysisError(f'{bag}: step {k} (t = {stamp * 1e-9:.2f} s) lacks a message ({exc})') from None
         q, qd = np.asarray(js.position, dtype=float), np.asarray(js.velocity, dtype=float)
         point = lf.points[0]
@@ -82,8 +115,8 @@ def timeseries_from_bag(bag: Path, scenario: Scenario, follower: str = 'follower
         wrench_sensor = np.array([w.force.x, w.force.y, w.force.z, w.torque.x, w.torque.y, w.torque.z])
         force = sensor_to_world(wrench_sensor, rot)
         t = k * scenario.control_period
-        if stamp in status:
-            f_d = np.asarray(status[stamp].data, dtype=float)[STATUS_FD_SLICE]
+        if k in status and np.all(np.isfinite(status[k][STATUS_FD_SLICE])):
+            f_d = status[k][STATUS_FD_SLICE].copy()
         else:
             f_d = scenario.follower.force_reference.wrench(t)
         rows.append(np.concatenate([[t], q, qd, np.asarray(cmd.effort, dtype=float), pos, euler, ql, qdl, qddl,
@@ -95,23 +128,53 @@ def timeseries_from_bag(bag: Path, scenario: Scenario, follower: str = 'follower
     return ts
 
 
-# Layout of /<follower>/status (std_msgs/Float64MultiArray), see hybrid_follower.follower_node.
-STATUS_FD_SLICE = slice(25, 31)
-STATUS_DROPPED_INDEX = 32
-STATUS_SATURATED_INDEX = 33
+# Layout of /<follower>/status (std_msgs/Float64MultiArray): hybrid_follower.safety.STATUS_LAYOUT,
+# documented in hybrid_follower.follower_node. [25:31] F_d, [32] dropped, [33] saturated are stable.
+
+
+def _last_status(bag: Path, ns: str) -> np.ndarray | None:
+    """The last status of follower ``ns`` that answered a step, in receive order (its counters are the
+    run's totals). Reports of the realtime own-state watchdog after it (flag ``state_stale``: e.g. the
+    plant finished its steps before the controller was stopped) are skipped; if there is nothing else,
+    the last message is used."""
+    store = get_typestore(Stores.ROS2_JAZZY)
+    last = computed = None
+    stale_bit = 1 << FLAGS.index('state_stale')
+    with Reader(bag) as reader:
+        conns = [c for c in reader.connections if c.topic == f'/{ns}/status']
+        for conn, _ts, raw in reader.messages(connections=conns):
+            last = np.asarray(store.deserialize_cdr(raw, conn.msgtype).data, dtype=float)
+            if last.size < len(STATUS_LAYOUT) or not int(last[STATUS_FLAGS_INDEX]) & stale_bit:
+                computed = last
+    return computed if computed is not None else last
 
 
 def status_counters(bag: Path, followers: list[str]) -> tuple[int, int]:
     """(dropped messages, saturated steps) summed over followers, from their last status message."""
-    msgs = read_messages(bag, [f'/{ns}/status' for ns in followers])
-    dropped = saturated = 0
+    summary = status_summary(bag, followers)
+    return summary['dropped_messages'], summary['saturated_steps']
+
+
+def status_summary(bag: Path, followers: list[str]) -> dict:
+    """Counters of the followers' last status messages, summed over followers:
+
+    ``dropped_messages``, ``saturated_steps``, ``dropped_by_reason`` {reason: n} and
+    ``safety_steps`` {flag: steps} (the last two empty for a bag recorded before they existed).
+    """
+    out = {'dropped_messages': 0, 'saturated_steps': 0, 'dropped_by_reason': {}, 'safety_steps': {}}
     for ns in followers:
-        by_stamp = msgs.get(f'/{ns}/status')
-        if by_stamp:
-            last = np.asarray(by_stamp[max(by_stamp)].data, dtype=float)
-            dropped += int(last[STATUS_DROPPED_INDEX])
-            saturated += int(last[STATUS_SATURATED_INDEX])
-    return dropped, saturated
+        last = _last_status(bag, ns)
+        if last is None:
+            continue
+        out['dropped_messages'] += int(last[STATUS_DROPPED_INDEX])
+        out['saturated_steps'] += int(last[STATUS_SATURATED_INDEX])
+        if last.size >= len(STATUS_LAYOUT):
+            reasons = [name.removeprefix('dropped_') for name in STATUS_LAYOUT[STATUS_REASONS_SLICE]]
+            for reason, n in zip(reasons, last[STATUS_REASONS_SLICE], strict=True):
+                out['dropped_by_reason'][reason] = out['dropped_by_reason'].get(reason, 0) + int(n)
+            for flag, n in zip(FLAGS, last[STATUS_FLAG_STEPS_SLICE], strict=True):
+                out['safety_steps'][flag] = out['safety_steps'].get(flag, 0) + int(n)
+    return out
 
 
 def loop_wall_time(bag: Path) -> float | None:

@@ -4,11 +4,23 @@ A small commander in the nav2_simple_commander style: :class:`GraphRun` starts t
 with an isolated ROS environment (LOCALHOST discovery, its own ``ROS_DOMAIN_ID``), waits for the
 lockstep coordinator to finish (timeout-bounded), stops everything by PID (SIGINT, then SIGKILL
 after a grace period; no orphans), and then analyses the bag. Any node that exits early or
-non-zero fails the run with its name and the tail of its log.
+non-zero fails the run with its name, how it ended (status or signal) and the tail of its log.
+
+Process faults
+    * The PIDs are written to ``logs/pids.json`` as they start (for operators and tests).
+    * A node that dies (e.g. SIGKILL) is noticed within :data:`POLL_S`; the others are stopped with
+      SIGINT (recorder last, so it records until everything else is down and closes the bag), and
+      the run fails naming the node.
+    * SIGINT/SIGTERM to the runner: the same clean stop; further signals during the stop are
+      ignored so it always completes. On Linux every child also gets ``PR_SET_PDEATHSIG`` =
+      SIGTERM, so even a SIGKILLed runner leaves no orphans.
+    * A recorder that died without closing the bag (no summary, no ``metadata.yaml``): the bag is
+      rebuilt from its flushed chunks (:mod:`hybrid_follower.bag_repair`), and the error says so.
 """
 
 from __future__ import annotations
 
+import ctypes
 import json
 import os
 import signal
@@ -23,7 +35,8 @@ import yaml
 
 from hybrid_follower.scenario import Scenario
 
-GRACE_S = 5.0
+GRACE_S = 5.0  # SIGINT -> SIGKILL
+POLL_S = 0.05  # supervision period
 
 
 class GraphRunError(RuntimeError):
@@ -41,16 +54,46 @@ class NodeProcess:
     def start(self, env: dict[str, str]) -> None:
         self.log = open(self.log_path, 'w')
         self.process = subprocess.Popen(self.argv, env=env, stdout=self.log, stderr=subprocess.STDOUT,
-                                        stdin=subprocess.DEVNULL)
+                                        stdin=subprocess.DEVNULL, preexec_fn=_die_with_parent)
+
+    @property
+    def pid(self) -> int | None:
+        return None if self.process is None else self.process.pid
 
     def returncode(self) -> int | None:
         return None if self.process is None else self.process.poll()
+
+    def how_it_ended(self) -> str:
+        rc = self.returncode()
+        if rc is None:
+            return 'is running'
+        if rc < 0:
+            try:
+                return f'was killed by {signal.Signals(-rc).name}'
+            except ValueError:
+                return f'was killed by signal {-rc}'
+        return f'exited with status {rc}'
 
     def tail(self, lines: int = 15) -> str:
         try:
             return '\n'.join(self.log_path.read_text().splitlines()[-lines:])
         except OSError:
             return ''
+
+
+def _die_with_parent() -> None:
+    """In the child before exec: SIGTERM when the runner dies (Linux ``PR_SET_PDEATHSIG``)."""
+    if sys.platform.startswith('linux'):
+        try:
+            ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG = 1
+        except (OSError, AttributeError):
+            pass
+
+
+def estimate_bag_bytes(steps: int, followers: int = 1) -> int:
+    """Size of a lockstep bag (measured ~1.3 kB per step for the leader plus ~2.6 kB per follower,
+    MCAP framing included), with a factor 2 margin: what the output folder must have free."""
+    return int(2 * steps * (1300 + 2600 * followers)) + (1 << 20)
 
 
 def isolated_env(domain_id: int | None = None, subnet: bool = False) -> dict[str, str]:
@@ -118,14 +161,25 @@ def graph_processes(scenario_file: Path, scenario: Scenario, out_dir: Path, mode
 class GraphRun:
     """Start, supervise and stop one graph run."""
 
-    def __init__(self, processes: list[NodeProcess], env: dict[str, str]) -> None:
+    def __init__(self, processes: list[NodeProcess], env: dict[str, str], pid_file: Path | None = None) -> None:
         self.processes = processes
         self.env = env
+        self.pid_file = pid_file
         self._stopping = False
 
     def start(self) -> None:
         for p in self.processes:
             p.start(self.env)
+            self._write_pids()
+
+    def pids(self) -> dict[str, int]:
+        return {p.name: p.pid for p in self.processes if p.pid is not None}
+
+    def _write_pids(self) -> None:
+        if self.pid_file is not None:
+            tmp = self.pid_file.with_suffix('.tmp')
+            tmp.write_text(json.dumps(self.pids(), indent=2) + '\n')
+            tmp.replace(self.pid_file)
 
     def wait(self, finishers: set[str], timeout: float) -> None:
         """Block until every process named in ``finishers`` has exited 0 (the lockstep clock, or the
@@ -140,42 +194,79 @@ class GraphRun:
                 if p.name in finishers and rc == 0:
                     done.add(p.name)
                     continue
-                raise GraphRunError(f'node {p.name} exited with status {rc} before the run finished:\n{p.tail()}')
+                self.failed_node = p.name
+                raise GraphRunError(f'node {p.name} {p.how_it_ended()} before the run finished (pid {p.pid}, '
+                                    f'log {p.log_path}):\n{p.tail()}')
             if done == finishers:
                 return
             if time.monotonic() - t0 > timeout:
                 raise GraphRunError(f'run timed out after {timeout:.0f} s ({sorted(finishers - done)} did not '
                                     'finish); see the logs/ folder')
-            time.sleep(0.05)
+            time.sleep(POLL_S)
+
+    failed_node: str | None = None
 
     def stop(self) -> dict[str, int | None]:
-        """SIGINT everyone (recorder last), SIGKILL what is still alive after the grace period."""
-        order = [p for p in self.processes if p.name != 'recorder'] + [p for p in self.processes
-                                                                         if p.name == 'recorder']
-        for group in (order[:-1], order[-1:]):
-            for p in group:
-                if p.returncode() is None:
-                    p.process.send_signal(signal.SIGINT)
-            deadline = time.monotonic() + GRACE_S
-            for p in group:
-                if p.process is None:
-                    continue
-                try:
-                    p.process.wait(timeout=max(0.0, deadline - time.monotonic()))
-                except subprocess.TimeoutExpired:
-                    p.process.kill()
-                    p.process.wait()
-        for p in self.processes:
-            if p.log:
-                p.log.close()
-        return {p.name: p.returncode() for p in self.processes}
+        """SIGINT everyone (recorder last), SIGKILL what is still alive after the grace period.
+
+        Idempotent; SIGINT/SIGTERM to this process are ignored while it runs, so a second Ctrl-C
+        cannot leave orphans. Returns the exit status of every node (negative = killed by signal).
+        """
+        previous = {}
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            try:
+                previous[sig] = signal.signal(sig, signal.SIG_IGN)
+            except ValueError:  # not the main thread
+                pass
+        try:
+            recorder = [p for p in self.processes if p.name == 'recorder']
+            others = [p for p in self.processes if p.name != 'recorder']
+            self.stop_seconds = {}
+            self.killed = []
+            for group in (others, recorder):
+                t0 = time.monotonic()
+                for p in group:
+                    if p.process is not None and p.returncode() is None:
+                        try:
+                            p.process.send_signal(signal.SIGINT)
+                        except ProcessLookupError:
+                            pass
+                deadline = t0 + GRACE_S
+                for p in group:
+                    if p.process is None:
+                        continue
+                    try:
+                        p.process.wait(timeout=max(0.0, deadline - time.monotonic()))
+                    except subprocess.TimeoutExpired:
+                        p.process.kill()
+                        p.process.wait()
+                        self.killed.append(p.name)
+                self.stop_seconds['recorder' if group is recorder else 'nodes'] = time.monotonic() - t0
+            for p in self.processes:
+                if p.log:
+                    p.log.close()
+            return {p.name: p.returncode() for p in self.processes}
+        finally:
+            for sig, handler in previous.items():
+                signal.signal(sig, handler)
+
+    stop_seconds: dict[str, float] | None = None
+    killed: list[str] | None = None
+
+    def stop_note(self) -> str:
+        """How the stop went, for the error message."""
+        took = sum((self.stop_seconds or {}).values())
+        note = f'stopped every node in {took:.2f} s'
+        if self.killed:
+            note += f' ({", ".join(self.killed)} ignored SIGINT for {GRACE_S:.0f} s: SIGKILLed)'
+        return note
 
 
 def run_graph(scenario: Scenario, out_dir: Path, mode: str = 'lockstep', plots: bool = True, followers: int = 1,
               domain_id: int | None = None, timeout: float | None = None) -> dict[str, Any]:
     """Run ``scenario`` through the node graph, record the bag, analyse it; returns the metrics."""
     from hybrid_follower.analysis import compute_metrics, write_run_outputs
-    from hybrid_follower.bag_analysis import loop_wall_time, realtime_timing, status_counters, timeseries_from_bag
+    from hybrid_follower.bag_analysis import loop_wall_time, realtime_timing, status_summary, timeseries_from_bag
 
     out_dir.mkdir(parents=True, exist_ok=True)
     scenario_file = out_dir / 'scenario.yaml'
@@ -185,7 +276,8 @@ def run_graph(scenario: Scenario, out_dir: Path, mode: str = 'lockstep', plots: 
     print(f'ROS_DOMAIN_ID={env["ROS_DOMAIN_ID"]} ROS_AUTOMATIC_DISCOVERY_RANGE={env["ROS_AUTOMATIC_DISCOVERY_RANGE"]}'
           f' (echo topics from another shell with the same two variables)', flush=True)
     info = {'scenario': scenario.name, 'mode': mode, 'followers': namespaces, 'domain_id': int(env['ROS_DOMAIN_ID'])}
-    run = GraphRun(graph_processes(scenario_file, scenario, out_dir, mode, namespaces, info), env)
+    run = GraphRun(graph_processes(scenario_file, scenario, out_dir, mode, namespaces, info), env,
+                   pid_file=out_dir / 'logs' / 'pids.json')
     interrupted: list[int] = []
 
     def on_signal(signum, _frame):
@@ -193,31 +285,37 @@ def run_graph(scenario: Scenario, out_dir: Path, mode: str = 'lockstep', plots: 
         raise KeyboardInterrupt
     previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     t0 = time.perf_counter()
+    failure: str | None = None
     try:
-        run.start()
-        finishers = {'lockstep_clock'}
-        if mode == 'realtime':
-            finishers |= {f'{ns}_plant' for ns in ['leader', *namespaces]}
-        run.wait(finishers, timeout or max(120.0, 20 * scenario.duration))
-        wall = time.perf_counter() - t0
-    except KeyboardInterrupt:
-        run.stop()
-        raise GraphRunError(f'interrupted by signal {interrupted[-1] if interrupted else "SIGINT"}; '
-                            f'bag so far in {out_dir / "bag"}') from None
-    except GraphRunError:
-        run.stop()
-        raise
+        try:
+            run.start()
+            finishers = {'lockstep_clock'}
+            if mode == 'realtime':
+                finishers |= {f'{ns}_plant' for ns in ['leader', *namespaces]}
+            run.wait(finishers, timeout or max(120.0, 20 * scenario.duration))
+            wall = time.perf_counter() - t0
+        except KeyboardInterrupt:
+            name = signal.Signals(interrupted[-1]).name if interrupted else 'SIGINT'
+            failure = f'interrupted by {name}'
+        except GraphRunError as exc:
+            failure = str(exc)
+        codes = run.stop()  # signals are ignored while stopping
     finally:
         for s, handler in previous.items():
             signal.signal(s, handler)
-    codes = run.stop()
+    bag_note = _check_bag(out_dir / 'bag', codes.get('recorder'))
+    if failure is not None:
+        raise GraphRunError(f'{failure}\n{run.stop_note()}; {bag_note}')
     if codes.get('recorder') not in (0, None):
-        raise GraphRunError(f'node recorder exited with status {codes["recorder"]}; the bag may be incomplete')
+        raise GraphRunError(f'node recorder exited with status {codes["recorder"]}; {bag_note}')
     ts = timeseries_from_bag(out_dir / 'bag', scenario, namespaces[0])
-    dropped, saturated = status_counters(out_dir / 'bag', namespaces)
+    counters = status_summary(out_dir / 'bag', namespaces)
     loop = loop_wall_time(out_dir / 'bag')
-    metrics = compute_metrics(ts, scenario, mode=mode, wall_time_s=loop if loop else wall, dropped_messages=dropped,
-                              saturated_steps=saturated)
+    metrics = compute_metrics(ts, scenario, mode=mode, wall_time_s=loop if loop else wall,
+                              dropped_messages=counters['dropped_messages'],
+                              saturated_steps=counters['saturated_steps'])
+    metrics['dropped_by_reason'] = counters['dropped_by_reason']
+    metrics['safety_steps'] = counters['safety_steps']
     metrics['followers'] = len(namespaces)
     if len(namespaces) > 1:
         metrics['per_follower'] = {}
@@ -231,3 +329,19 @@ def run_graph(scenario: Scenario, out_dir: Path, mode: str = 'lockstep', plots: 
         metrics['realtime'] = realtime_timing(out_dir / 'bag', ['leader', *namespaces], scenario.control_period)
     write_run_outputs(ts, scenario, out_dir, metrics, plots=plots)
     return metrics
+
+
+def _check_bag(bag: Path, recorder_status: int | None) -> str:
+    """Make sure the bag opens (salvage it if the recorder died); a one-line note for the error message."""
+    from hybrid_follower.bag_repair import BagRepairError, bag_opens, salvage_bag
+
+    if not bag.exists():
+        return f'no bag was written ({bag} missing)'
+    if bag_opens(bag):
+        return f'the bag recorded so far is in {bag} (closed cleanly)'
+    try:
+        report = salvage_bag(bag)
+    except (BagRepairError, OSError) as exc:
+        return f'the bag in {bag} is damaged and could not be salvaged: {exc}'
+    how = 'killed' if recorder_status is not None and recorder_status < 0 else f'status {recorder_status}'
+    return f'the recorder did not close the bag ({how}): salvaged into {bag}: {report.summary()}'

@@ -11,7 +11,13 @@ once each data subscription is matched to a publisher. The lockstep coordinator 
 recorder is ready.
 
 The bag is closed on SIGINT/SIGTERM (the writer's ``close()`` writes the MCAP summary and
-``metadata.yaml``). Messages are flushed to the file as they arrive.
+``metadata.yaml``). The rosbags MCAP writer keeps messages in an in-memory chunk of up to 1 MiB;
+so that a killed recorder loses little, this node closes the current chunk and flushes the file
+to the OS every :data:`FLUSH_PERIOD_S` (wall clock). A recorder killed by SIGKILL still leaves no
+summary and no ``metadata.yaml``: ``hybrid_follower.bag_repair.salvage_bag`` (run by the graph
+runner) rebuilds the bag from the flushed chunks.
+
+A write error (full disk, folder removed) stops the recorder with status 2 and a one-line reason.
 """
 
 from __future__ import annotations
@@ -36,6 +42,8 @@ from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 
 SOFTWARE_VERSION = '0.1.0'
+FLUSH_PERIOD_S = 0.2  # close the MCAP chunk and flush to the OS this often (bounds what a kill loses)
+EXIT_WRITE_ERROR = 2
 
 
 def graph_topics(followers: list[str], leader: str = 'leader') -> dict[str, tuple[str, QoSProfile]]:
@@ -79,6 +87,7 @@ class BagRecorder(Node):
         self._writer = Writer(bag_path, version=9, storage_plugin=StoragePlugin.MCAP)
         self._writer.open()
         self._closed = False
+        self.failed: str | None = None
         self.counts: dict[str, int] = {}
         self._pending: set[str] = set(topics) - set(optional_topics)
         self._subs = []
@@ -92,14 +101,42 @@ class BagRecorder(Node):
                                                        _deep(qos), raw=True))
         self._clock_sub = None
         self._ready_timer = self.create_timer(0.05, self._check_ready)
+        self._flush_timer = self.create_timer(FLUSH_PERIOD_S, self.flush)
 
     def _writer_cb(self, topic: str, conn):
         def cb(data: bytes) -> None:
-            if self._closed:
+            if self._closed or self.failed:
                 return
-            self._writer.write(conn, self.get_clock().now().nanoseconds, data)
+            try:
+                self._writer.write(conn, self.get_clock().now().nanoseconds, data)
+            except OSError as exc:
+                self._fail(exc)
+                return
             self.counts[topic] += 1
         return cb
+
+    def _fail(self, exc: OSError) -> None:
+        self.failed = f'cannot write the bag {self._writer.path}: {exc.strerror or exc}'
+        self.get_logger().fatal(self.failed)
+
+    def flush(self) -> None:
+        """Close the pending MCAP chunk (if it holds messages) and flush the file to the OS.
+
+        Uses the rosbags MCAP storage's ``close_chunk``/``bio`` (no public API for it); if those
+        are missing the recording still works, only a kill would lose more.
+        """
+        storage = self._writer.storage
+        if self._closed or self.failed or storage is None:
+            return
+        chunk = getattr(storage, 'chunk', None)
+        try:
+            if chunk is not None and getattr(chunk, 'msgs', None) and hasattr(storage, 'close_chunk'):
+                storage.close_chunk()
+            bio = getattr(storage, 'bio', None)
+            if bio is not None:
+                bio.flush()
+        except OSError as exc:
+            self._fail(exc)
 
     def _check_ready(self) -> None:
         for sub in self._subs:
@@ -115,7 +152,11 @@ class BagRecorder(Node):
     def close(self) -> None:
         if not self._closed:
             self._closed = True
-            self._writer.close()
+            try:
+                self._writer.close()
+            except OSError as exc:
+                if not self.failed:
+                    self._fail(exc)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -145,7 +186,8 @@ def main(argv: list[str] | None = None) -> int:
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     try:
-        executor.spin()
+        while rclpy.ok() and not node.failed:
+            executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
@@ -153,6 +195,9 @@ def main(argv: list[str] | None = None) -> int:
         print(json.dumps({'recorded': node.counts}), flush=True)
         node.destroy_node()
         rclpy.try_shutdown()
+    if node.failed:
+        print(f'error: {node.failed}', file=sys.stderr, flush=True)
+        return EXIT_WRITE_ERROR
     return 0
 
 

@@ -2,19 +2,23 @@
 
     python -m hybrid_leader.leader_node --ros-args -r __ns:=/leader -p scenario_file:=circle_step
 
-Parameters (read-only, validated at start-up)
+Parameters (read-only, validated at start-up; unknown ones are refused)
     ``scenario_file`` (string)  scenario name or path: robot, leader trajectory X_d(t) and gains
+    ``clock_mode`` (string)     'lockstep' (default) or 'realtime' (act on the newest state only)
+    ``joint_name_prefix``       expected joint names ``<prefix>1..6``; '' (default) = '<namespace>_joint_'
+                                ('leader_joint_' at the root namespace)
 
 Topics (relative, i.e. in the leader's namespace)
     sub ``joint_states``   sensor_msgs/JointState of the leader plant, stamped t_k
     pub ``joint_command``  sensor_msgs/JointState: ``effort`` = τ_l [N m] for the state t_k, clipped to
                            the robot's torque limits (as the headless loop does), ``header.stamp`` = t_k,
-                           ``name`` = the state's joint names
+                           ``name`` = the arm's joint names, in order
 
 The controller tracks X_d(t_k) with t_k = k T taken from the state's stamp (k exact, see
 :mod:`arm_sim.ros_common`). Every state is answered once, in stamp order; a state that is not newer
-than the last one answered or is malformed is dropped and counted (``dropped``). ``saturated``
-counts the steps in which a joint torque was clipped.
+than the last one answered, more than 10 periods ahead of the newest accepted one, or malformed
+(see ``arm_sim.validation``; reordered joint names are reordered) is dropped and counted per reason
+(``dropped``, ``dropped_by_reason``). ``saturated`` counts the steps in which a joint torque was clipped.
 
 Dependency note: the scenario schema (``load_scenario``) and ``saturate`` live in ``hybrid_follower``,
 which this node imports at run time although ``hybrid_leader``'s package.xml does not declare it.
@@ -22,27 +26,36 @@ which this node imports at run time although ``hybrid_leader``'s package.xml doe
 
 from __future__ import annotations
 
+import time
+
+import numpy as np
 from arm_sim.model import ArmModel
 from arm_sim.robot_config import N_JOINTS
 from arm_sim.ros_common import (
     COMMAND_QOS,
     STATE_QOS,
+    DropCounter,
     MessageError,
-    as_vector,
     declare,
     joint_state,
+    joint_state_vectors,
     latest_only,
+    period_ns,
+    reject_unknown_parameters,
     require,
     run_node,
-    step_index,
+    stamp_to_ns,
     step_time,
 )
+from arm_sim.validation import StepReference, step_of
 from hybrid_follower.headless import saturate
 from hybrid_follower.scenario import Scenario, load_scenario
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 from hybrid_leader.tracking import TrackingController
+
+MAX_LEAD_PERIODS = 10  # a state stamped further ahead of the newest accepted one is 'stamp_future'
 
 
 class LeaderNode(Node):
@@ -53,8 +66,10 @@ class LeaderNode(Node):
         scenario_file = declare(self, 'scenario_file', '', 'Scenario name (config/scenarios) or scenario file path')
         clock_mode = declare(self, 'clock_mode', 'lockstep',
                              "'lockstep' or 'realtime' (realtime: act on the newest input only)")
+        prefix = declare(self, 'joint_name_prefix', '', "Expected joint names <prefix>1..6 ('' = '<ns>_joint_')")
         require(clock_mode in ('lockstep', 'realtime'), 'clock_mode',
                 f"expected 'lockstep' or 'realtime', got {clock_mode!r}")
+        reject_unknown_parameters(self)
         if scenario is None:
             require(bool(scenario_file), 'scenario_file', 'required (a scenario name or a file path)')
             scenario = load_scenario(scenario_file)
@@ -62,7 +77,11 @@ class LeaderNode(Node):
         self.limits = scenario.robot.torque_limits
         self.controller = TrackingController(ArmModel(scenario.robot), scenario.leader.trajectory,
                                              scenario.leader.gains)
-        self.dropped = 0
+        ns = self.get_namespace().strip('/').rsplit('/', 1)[-1] or 'leader'
+        self.joint_names = [f'{prefix or ns + "_joint_"}{i}' for i in range(1, N_JOINTS + 1)]
+        self._period_ns = period_ns(self.period)
+        self._reference = StepReference(self._period_ns, clock_mode == 'realtime')
+        self._drops = DropCounter(self.get_logger())
         self.saturated = 0
         self.last_k = -1
         self._sub = self.create_subscription(JointState, 'joint_states', self._on_state,
@@ -72,23 +91,28 @@ class LeaderNode(Node):
 
     def _on_state(self, msg: JointState) -> None:
         try:
-            k = step_index(msg.header.stamp, self.period)
-            q = as_vector(msg.position, N_JOINTS, 'joint_states.position')
-            qd = as_vector(msg.velocity, N_JOINTS, 'joint_states.velocity')
+            k = step_of(stamp_to_ns(msg.header.stamp), self._period_ns, 'joint_states', last=self.last_k,
+                        reference=self._reference.current(time.monotonic_ns()), max_lead=MAX_LEAD_PERIODS)
+            q, qd = joint_state_vectors(msg, self.joint_names, ('position', 'velocity'))
         except MessageError as exc:
-            self._drop(str(exc))
+            self._drops.exc(exc)
             return
-        if k <= self.last_k:
-            self._drop(f'state for step {k} is not newer than step {self.last_k}')
-            return
+        self._reference.observe(k, time.monotonic_ns())
         self.last_k = k
         tau, clipped = saturate(self.controller.compute(step_time(k, self.period), q, qd), self.limits)
         self.saturated += clipped
-        self._pub.publish(joint_state(msg.header.stamp, msg.name, effort=tau))
+        if not np.all(np.isfinite(tau)):
+            self._drops('non_finite', f'step {k}: the tracking law gave a non-finite torque; no command')
+            return
+        self._pub.publish(joint_state(msg.header.stamp, self.joint_names, effort=tau))
 
-    def _drop(self, reason: str) -> None:
-        self.dropped += 1
-        self.get_logger().warning(f'dropped ({self.dropped} so far): {reason}', throttle_duration_sec=1.0)
+    @property
+    def dropped(self) -> int:
+        return self._drops.total
+
+    @property
+    def dropped_by_reason(self) -> dict[str, int]:
+        return dict(self._drops.by_reason)
 
 
 def main(args: list[str] | None = None) -> int:

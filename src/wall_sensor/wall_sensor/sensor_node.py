@@ -2,8 +2,11 @@
 
     python -m wall_sensor.sensor_node --ros-args -r __ns:=/follower -p scenario_file:=circle_step
 
-Parameters (read-only, validated at start-up)
+Parameters (read-only, validated at start-up; unknown ones are refused)
     ``scenario_file`` (string)  scenario name or path: robot, wall, sensor options, sample period
+    ``clock_mode`` (string)     'lockstep' (default) or 'realtime' (act on the newest state only)
+    ``joint_name_prefix``       expected joint names ``<prefix>1..6``; '' (default) = '<namespace>_joint_'
+                                ('follower_joint_' at the root namespace)
 
 Topics (relative, i.e. in the follower's namespace)
     sub ``joint_states``  sensor_msgs/JointState of the follower plant
@@ -14,9 +17,11 @@ Topics (relative, i.e. in the follower's namespace)
                           controller can pair the two exactly
 
 One state in, one wrench out, in stamp order: a state whose stamp is not newer than the last one
-measured, or that is malformed (not 6 finite positions/velocities, off-grid stamp), is dropped and
-counted (``dropped``), so the sensor's filter/noise state advances exactly once per control step,
-as in the headless loop.
+measured, too far ahead (``stamp_future``, more than 10 periods past the newest accepted step), or
+that is malformed (not 6 finite positions/velocities, joint names that are not a permutation of the
+arm's, off-grid stamp), is dropped and counted per reason (``dropped``, ``dropped_by_reason``), so
+the sensor's filter/noise state advances exactly once per control step, as in the headless loop.
+Reordered joint names are reordered.
 
 Dependency note: the scenario schema (``load_scenario``) lives in ``hybrid_follower``, which this node
 imports at run time although ``wall_sensor``'s package.xml does not declare it.
@@ -24,27 +29,35 @@ imports at run time although ``wall_sensor``'s package.xml does not declare it.
 
 from __future__ import annotations
 
+import time
+
 from arm_sim.contact import Wall
 from arm_sim.model import ArmModel
 from arm_sim.robot_config import N_JOINTS
 from arm_sim.ros_common import (
     SENSOR_QOS,
     STATE_QOS,
+    DropCounter,
     MessageError,
-    as_vector,
     declare,
+    joint_state_vectors,
     latest_only,
+    period_ns,
+    reject_unknown_parameters,
     require,
     run_node,
     set_wrench,
-    step_index,
+    stamp_to_ns,
 )
+from arm_sim.validation import StepReference, step_of
 from geometry_msgs.msg import WrenchStamped
 from hybrid_follower.scenario import Scenario, load_scenario
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 from wall_sensor.sensor import ForceTorqueSensor
+
+MAX_LEAD_PERIODS = 10  # a state stamped further ahead of the newest accepted one is 'stamp_future'
 
 
 class WallSensorNode(Node):
@@ -55,8 +68,10 @@ class WallSensorNode(Node):
         scenario_file = declare(self, 'scenario_file', '', 'Scenario name (config/scenarios) or scenario file path')
         clock_mode = declare(self, 'clock_mode', 'lockstep',
                              "'lockstep' or 'realtime' (realtime: act on the newest input only)")
+        prefix = declare(self, 'joint_name_prefix', '', "Expected joint names <prefix>1..6 ('' = '<ns>_joint_')")
         require(clock_mode in ('lockstep', 'realtime'), 'clock_mode',
                 f"expected 'lockstep' or 'realtime', got {clock_mode!r}")
+        reject_unknown_parameters(self)
         if scenario is None:
             require(bool(scenario_file), 'scenario_file', 'required (a scenario name or a file path)')
             scenario = load_scenario(scenario_file)
@@ -64,7 +79,11 @@ class WallSensorNode(Node):
         self.frame_id = scenario.sensor.frame_id
         self.sensor = ForceTorqueSensor(ArmModel(scenario.robot), Wall(scenario.wall), scenario.sensor,
                                         scenario.control_period)
-        self.dropped = 0
+        ns = self.get_namespace().strip('/').rsplit('/', 1)[-1] or 'follower'
+        self.joint_names = [f'{prefix or ns + "_joint_"}{i}' for i in range(1, N_JOINTS + 1)]
+        self._period_ns = period_ns(self.period)
+        self._reference = StepReference(self._period_ns, clock_mode == 'realtime')
+        self._drops = DropCounter(self.get_logger())
         self.last_k = -1
         self._pub = self.create_publisher(WrenchStamped, 'wrench', SENSOR_QOS)
         self._sub = self.create_subscription(JointState, 'joint_states', self._on_state,
@@ -73,15 +92,13 @@ class WallSensorNode(Node):
 
     def _on_state(self, msg: JointState) -> None:
         try:
-            k = step_index(msg.header.stamp, self.period)
-            q = as_vector(msg.position, N_JOINTS, 'joint_states.position')
-            qd = as_vector(msg.velocity, N_JOINTS, 'joint_states.velocity')
+            k = step_of(stamp_to_ns(msg.header.stamp), self._period_ns, 'joint_states', last=self.last_k,
+                        reference=self._reference.current(time.monotonic_ns()), max_lead=MAX_LEAD_PERIODS)
+            q, qd = joint_state_vectors(msg, self.joint_names, ('position', 'velocity'))
         except MessageError as exc:
-            self._drop(str(exc))
+            self._drops.exc(exc)
             return
-        if k <= self.last_k:
-            self._drop(f'state for step {k} is not newer than step {self.last_k}')
-            return
+        self._reference.observe(k, time.monotonic_ns())
         self.last_k = k
         out = WrenchStamped()
         out.header.stamp = msg.header.stamp
@@ -89,9 +106,13 @@ class WallSensorNode(Node):
         set_wrench(out.wrench, self.sensor.measure(q, qd))
         self._pub.publish(out)
 
-    def _drop(self, reason: str) -> None:
-        self.dropped += 1
-        self.get_logger().warning(f'dropped ({self.dropped} so far): {reason}', throttle_duration_sec=1.0)
+    @property
+    def dropped(self) -> int:
+        return self._drops.total
+
+    @property
+    def dropped_by_reason(self) -> dict[str, int]:
+        return dict(self._drops.by_reason)
 
 
 def main(args: list[str] | None = None) -> int:
