@@ -17,6 +17,12 @@
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>std_msgs</exec_depend>
+  <exec_depend>trajectory_msgs</exec_depend>
+  <exec_depend>rosgraph_msgs</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
+  <exec_depend>builtin_interfaces</exec_depend>
+  <exec_depend>python3-pil</exec_depend>
+  <!-- rosbags (MCAP bag writing/reading) comes from pip: requirements.lock -->
 
   <test_depend>python3-pytest</test_depend>
 

@@ -65,10 +65,8 @@ Realtime (``clock_mode: realtime``)
     mass-scaled joint spring-damper to the configuration where the hold began (a brake), counted in
     ``held_periods``. The next command ends it. Lockstep never needs it (the plant waits).
 
-Dependency note: the scenario schema (``load_scenario``) and the initial-state solver
-(``initial_states``, which needs the leader's trajectory) live in ``hybrid_follower``, so this node
-imports it at run time although ``arm_sim``'s package.xml does not (and, without a cycle, cannot)
-declare it.
+Configuration: :func:`arm_sim.world.load_world` (robot, wall, plant, clock, initial states); this
+package depends on no controller package.
 """
 
 from __future__ import annotations
@@ -77,8 +75,6 @@ import time
 
 import numpy as np
 from builtin_interfaces.msg import Duration
-from hybrid_follower.headless import initial_states
-from hybrid_follower.scenario import Scenario, load_scenario
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -107,6 +103,7 @@ from arm_sim.ros_common import (
     step_index,
     step_stamp,
 )
+from arm_sim.world import WorldSpec, initial_states, load_world
 
 ARMS = ('leader', 'follower')
 CLOCK_MODES = ('lockstep', 'realtime')
@@ -115,7 +112,7 @@ CLOCK_MODES = ('lockstep', 'realtime')
 class PlantNode(Node):
     """Integrates one arm; lockstep on ``/clock`` or free-running on a wall-clock timer."""
 
-    def __init__(self, scenario: Scenario | None = None, node_name: str = 'plant', **kwargs) -> None:
+    def __init__(self, scenario: WorldSpec | None = None, node_name: str = 'plant', **kwargs) -> None:
         """``scenario``: an already-loaded scenario (tests, embedding); otherwise from ``scenario_file``.
 
         ``kwargs`` go to :class:`rclpy.node.Node` (``context``, ``namespace``, ``parameter_overrides``).
@@ -141,7 +138,7 @@ class PlantNode(Node):
         reject_unknown_parameters(self)
         if scenario is None:
             require(bool(scenario_file), 'scenario_file', 'required (a scenario name or a file path)')
-            scenario = load_scenario(scenario_file)
+            scenario = load_world(scenario_file)[0]
         self.arm = arm
         self.clock_mode = clock_mode
         self.period = scenario.control_period

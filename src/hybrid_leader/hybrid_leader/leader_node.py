@@ -20,8 +20,8 @@ than the last one answered, more than 10 periods ahead of the newest accepted on
 (see ``arm_sim.validation``; reordered joint names are reordered) is dropped and counted per reason
 (``dropped``, ``dropped_by_reason``). ``saturated`` counts the steps in which a joint torque was clipped.
 
-Dependency note: the scenario schema (``load_scenario``) and ``saturate`` live in ``hybrid_follower``,
-which this node imports at run time although ``hybrid_leader``'s package.xml does not declare it.
+Configuration: :func:`hybrid_leader.tracking.load_leader_setup` (built on :mod:`arm_sim.world`); no
+dependency on the follower package.
 """
 
 from __future__ import annotations
@@ -30,6 +30,7 @@ import time
 
 import numpy as np
 from arm_sim.model import ArmModel
+from arm_sim.plant import saturate
 from arm_sim.robot_config import N_JOINTS
 from arm_sim.ros_common import (
     COMMAND_QOS,
@@ -48,12 +49,10 @@ from arm_sim.ros_common import (
     step_time,
 )
 from arm_sim.validation import StepReference, step_of
-from hybrid_follower.headless import saturate
-from hybrid_follower.scenario import Scenario, load_scenario
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
-from hybrid_leader.tracking import TrackingController
+from hybrid_leader.tracking import LeaderSetup, TrackingController, load_leader_setup
 
 MAX_LEAD_PERIODS = 10  # a state stamped further ahead of the newest accepted one is 'stamp_future'
 
@@ -61,7 +60,7 @@ MAX_LEAD_PERIODS = 10  # a state stamped further ahead of the newest accepted on
 class LeaderNode(Node):
     """Answers every leader state t_k with the tracking torque for X_d(t_k)."""
 
-    def __init__(self, scenario: Scenario | None = None, node_name: str = 'leader_controller', **kwargs) -> None:
+    def __init__(self, scenario: LeaderSetup | None = None, node_name: str = 'leader_controller', **kwargs) -> None:
         super().__init__(node_name, **kwargs)
         scenario_file = declare(self, 'scenario_file', '', 'Scenario name (config/scenarios) or scenario file path')
         clock_mode = declare(self, 'clock_mode', 'lockstep',
@@ -72,11 +71,10 @@ class LeaderNode(Node):
         reject_unknown_parameters(self)
         if scenario is None:
             require(bool(scenario_file), 'scenario_file', 'required (a scenario name or a file path)')
-            scenario = load_scenario(scenario_file)
+            scenario = load_leader_setup(scenario_file)
         self.period = scenario.control_period
         self.limits = scenario.robot.torque_limits
-        self.controller = TrackingController(ArmModel(scenario.robot), scenario.leader.trajectory,
-                                             scenario.leader.gains)
+        self.controller = TrackingController(ArmModel(scenario.robot), scenario.trajectory, scenario.gains)
         ns = self.get_namespace().strip('/').rsplit('/', 1)[-1] or 'leader'
         self.joint_names = [f'{prefix or ns + "_joint_"}{i}' for i in range(1, N_JOINTS + 1)]
         self._period_ns = period_ns(self.period)
@@ -87,7 +85,7 @@ class LeaderNode(Node):
         self._sub = self.create_subscription(JointState, 'joint_states', self._on_state,
                                              STATE_QOS if clock_mode == 'lockstep' else latest_only(STATE_QOS))
         self._pub = self.create_publisher(JointState, 'joint_command', COMMAND_QOS)  # last: see clock_node start-up
-        self.get_logger().info(f'leader controller ready ({type(scenario.leader.trajectory).__name__} reference)')
+        self.get_logger().info(f'leader controller ready ({type(scenario.trajectory).__name__} reference)')
 
     def _on_state(self, msg: JointState) -> None:
         try:

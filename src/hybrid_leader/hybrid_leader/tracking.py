@@ -8,13 +8,16 @@ The leader knows nothing of the followers (thesis 2.2.1); its gains are its own.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
-from arm_sim.config import as_mapping, as_positive, as_vector, check_keys
+from arm_sim.config import ConfigError, as_mapping, as_positive, as_vector, check_keys
 from arm_sim.model import ArmModel
+from arm_sim.robot_config import RobotConfig
 from arm_sim.task_space import inverse_dynamics_torque, pose_error, task_state
 from arm_sim.trajectory import Trajectory
+from arm_sim.world import load_world
 
 
 @dataclass(frozen=True)
@@ -49,3 +52,24 @@ class TrackingController:
         x_d, xd_d, xdd_d = self.trajectory.sample(t)
         u = xdd_d + self.gains.K_d * (xd_d - state.velocity) + self.gains.K_p * pose_error(x_d, state.pose)
         return inverse_dynamics_torque(terms, state, u, self.gains.jacobian_damping)
+
+
+@dataclass(frozen=True)
+class LeaderSetup:
+    """What the leader controller reads from a scenario file: the arm, the period, X_d(t), its gains."""
+
+    robot: RobotConfig
+    control_period: float
+    trajectory: Trajectory
+    gains: TrackingGains
+
+
+def load_leader_setup(name_or_path: str | Path) -> LeaderSetup:
+    """The leader's part of a scenario file (no dependency on the follower package)."""
+    world, source = load_world(name_or_path)
+    try:
+        leader = as_mapping(source.get('leader'), 'leader')
+        gains = TrackingGains.from_dict(leader.get('gains'), 'leader.gains')
+    except ConfigError as exc:
+        raise ConfigError(f'{Path(str(name_or_path)).name}: {exc}') from None
+    return LeaderSetup(world.robot, world.control_period, world.leader_start.trajectory, gains)

@@ -13,12 +13,15 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 from arm_sim.config import ConfigError, as_int, as_mapping, as_positive, as_vector, check_keys
-from arm_sim.contact import Wall
+from arm_sim.contact import Wall, WallConfig
 from arm_sim.model import ArmModel
+from arm_sim.robot_config import RobotConfig
+from arm_sim.world import load_world
 
 
 @dataclass(frozen=True)
@@ -80,3 +83,23 @@ class ForceTorqueSensor:
             self._filtered = prev + self._alpha * (wrench - prev)
             wrench = self._filtered.copy()
         return wrench
+
+
+@dataclass(frozen=True)
+class SensorSetup:
+    """What the sensor node reads from a scenario file: the arm, the wall, the period, the options."""
+
+    robot: RobotConfig
+    wall: WallConfig
+    control_period: float
+    sensor: SensorConfig
+
+
+def load_sensor_setup(name_or_path: str | Path) -> SensorSetup:
+    """The sensor's part of a scenario file (no dependency on the controller packages)."""
+    world, source = load_world(name_or_path)
+    try:
+        sensor = SensorConfig.from_dict(source.get('sensor', {}))
+    except ConfigError as exc:
+        raise ConfigError(f'{Path(str(name_or_path)).name}: {exc}') from None
+    return SensorSetup(world.robot, world.wall, world.control_period, sensor)

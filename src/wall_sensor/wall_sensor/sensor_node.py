@@ -23,8 +23,8 @@ arm's, off-grid stamp), is dropped and counted per reason (``dropped``, ``droppe
 the sensor's filter/noise state advances exactly once per control step, as in the headless loop.
 Reordered joint names are reordered.
 
-Dependency note: the scenario schema (``load_scenario``) lives in ``hybrid_follower``, which this node
-imports at run time although ``wall_sensor``'s package.xml does not declare it.
+Configuration: :func:`wall_sensor.sensor.load_sensor_setup` (built on :mod:`arm_sim.world`); no
+dependency on the controller packages.
 """
 
 from __future__ import annotations
@@ -51,11 +51,10 @@ from arm_sim.ros_common import (
 )
 from arm_sim.validation import StepReference, step_of
 from geometry_msgs.msg import WrenchStamped
-from hybrid_follower.scenario import Scenario, load_scenario
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
-from wall_sensor.sensor import ForceTorqueSensor
+from wall_sensor.sensor import ForceTorqueSensor, SensorSetup, load_sensor_setup
 
 MAX_LEAD_PERIODS = 10  # a state stamped further ahead of the newest accepted one is 'stamp_future'
 
@@ -63,7 +62,7 @@ MAX_LEAD_PERIODS = 10  # a state stamped further ahead of the newest accepted on
 class WallSensorNode(Node):
     """Measures the contact wrench of every follower state and publishes it like a real F/T sensor."""
 
-    def __init__(self, scenario: Scenario | None = None, node_name: str = 'wall_sensor', **kwargs) -> None:
+    def __init__(self, scenario: SensorSetup | None = None, node_name: str = 'wall_sensor', **kwargs) -> None:
         super().__init__(node_name, **kwargs)
         scenario_file = declare(self, 'scenario_file', '', 'Scenario name (config/scenarios) or scenario file path')
         clock_mode = declare(self, 'clock_mode', 'lockstep',
@@ -74,7 +73,7 @@ class WallSensorNode(Node):
         reject_unknown_parameters(self)
         if scenario is None:
             require(bool(scenario_file), 'scenario_file', 'required (a scenario name or a file path)')
-            scenario = load_scenario(scenario_file)
+            scenario = load_sensor_setup(scenario_file)
         self.period = scenario.control_period
         self.frame_id = scenario.sensor.frame_id
         self.sensor = ForceTorqueSensor(ArmModel(scenario.robot), Wall(scenario.wall), scenario.sensor,
