@@ -5,12 +5,11 @@ import subprocess
 import sys
 
 import numpy as np
-from rosbags.rosbag2 import Reader
-
 from conftest import ROOT
 from hybrid_follower.analysis import read_timeseries_csv
 from hybrid_follower.headless import HeadlessSimulation
 from hybrid_follower.scenario import load_scenario
+from rosbags.rosbag2 import Reader
 
 DURATION = 2.0
 TOPICS_AT_CONTROL_RATE = ['/leader/joint_states', '/leader/joint_state_full', '/leader/joint_command',
@@ -66,3 +65,18 @@ def test_failed_node_is_named_and_exit_status_nonzero(tmp_path):
               '--out', str(tmp_path / 'run'), '--no-plots')
     assert res.returncode != 0
     assert 'follower_plant' in res.stderr or 'unreachable' in res.stderr
+
+
+def test_comparison_law_runs_through_the_graph_bit_identically(tmp_path):
+    """follower.controller: parallel through the separate-process graph equals its headless run."""
+    import yaml
+    source = load_scenario('circle_step').source
+    source['follower']['controller'] = 'parallel'
+    path = tmp_path / 'parallel.yaml'
+    path.write_text(yaml.safe_dump(source))
+    res = run(str(ROOT / 'scripts' / 'run_all.py'), '--scenario', str(path), '--duration', '1',
+              '--out', str(tmp_path / 'run'), '--no-plots')
+    assert res.returncode == 0, res.stdout + res.stderr
+    graph = read_timeseries_csv(tmp_path / 'run' / 'timeseries.csv')
+    headless = HeadlessSimulation(load_scenario(path).with_duration(1.0)).run()
+    assert np.max(np.abs(graph - headless)) <= 1e-12

@@ -1,4 +1,4 @@
-"""Follower node: the hybrid force/motion synchronization controller (``HybridController``) on the graph.
+"""Follower node: the hybrid force/motion synchronization controller (or a comparison law) on the graph.
 
     python -m hybrid_follower.follower_node --ros-args -p scenario_file:=circle_step
 
@@ -257,7 +257,7 @@ class FollowerNode(Node):
         self.observer = LeaderObserver(self.model, scenario.leader.transform, config.min_cos_theta)
         self.safety = safety_params_from(safety_values)
         self.safe = SafeController(self.model, self._config_from_parameters(config), self.observer, self.limits,
-                                   self.safety)
+                                   self.safety, period=scenario.control_period)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.add_post_set_parameters_callback(self._after_set_parameters)
 

@@ -52,6 +52,7 @@ from arm_sim.hold import DEFAULT_DAMPING, DEFAULT_STIFFNESS, joint_hold_torque
 from arm_sim.model import ArmModel
 from arm_sim.validation import DROP_REASONS
 
+from hybrid_follower.controllers import make_controller
 from hybrid_follower.headless import saturate
 from hybrid_follower.hybrid import HybridConfig, HybridController, HybridOutput, LeaderMotion, LeaderObserver
 
@@ -179,8 +180,10 @@ class SafeController:
     """The hybrid law with the safety layer (see the module docstring)."""
 
     def __init__(self, model: ArmModel, config: HybridConfig, observer: LeaderObserver,
-                 limits: np.ndarray | None, params: SafetyParams = SafetyParams()) -> None:
+                 limits: np.ndarray | None, params: SafetyParams = SafetyParams(), period: float | None = None) -> None:
+        """``period``: the control period the comparison laws' integrators use (default 10 ms)."""
         self.model = model
+        self.period = period
         self.observer = observer
         self.limits = limits
         self.params = params
@@ -203,14 +206,14 @@ class SafeController:
         """Swap the law's configuration (runtime parameters); Euler continuity is kept."""
         self.config = config
         self._laws.clear()
-        self.controller = HybridController(self.model, config)  # the nominal law
+        self.controller = make_controller(self.model, config, period=self.period)  # the nominal law (any family)
         self._laws[(config.controller, config.jacobian_damping)] = self.controller
 
     def _law(self, controller: str, damping: float) -> HybridController:
         key = (controller, damping)
         if key not in self._laws:
-            self._laws[key] = HybridController(self.model, replace(self.config, controller=controller,
-                                                                   jacobian_damping=damping))
+            self._laws[key] = make_controller(self.model, replace(self.config, controller=controller,
+                                                                  jacobian_damping=damping), period=self.period)
         return self._laws[key]
 
     def _compute(self, law: HybridController, *args, **kwargs) -> HybridOutput:
