@@ -194,14 +194,11 @@ def _write(folder, text):
     return path
 
 
-@pytest.mark.xfail(reason='arm_sim/world.py (was scenario.py), reported: a NUL byte in robot_file/extends raises '
-                          'ValueError (Path.resolve), not ConfigError', strict=False)
 @pytest.mark.parametrize('case', sorted(KNOWN_SCENARIO_CRASHES))
-def test_known_scenario_loader_crashes(case, tmp_path):
-    try:
+def test_former_scenario_loader_crashes_are_config_errors(case, tmp_path):
+    """Found by fuzzing: a NUL byte in robot_file/extends used to escape as a bare ValueError."""
+    with pytest.raises(ConfigError, match=r'robot_file|extends'):
         KNOWN_SCENARIO_CRASHES[case](tmp_path)
-    except ConfigError:
-        pass
 
 
 def test_nul_byte_in_scenario_name_is_config_error():

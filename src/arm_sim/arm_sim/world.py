@@ -31,6 +31,8 @@ from arm_sim.trajectory import Circle, ConstantPose, trajectory_from_dict
 CONFIG_DIR = Path(os.environ.get('HYBRID_CONFIG_DIR', Path(__file__).resolve().parents[3] / 'config'))
 SCENARIO_DIR = CONFIG_DIR / 'scenarios'
 LEADER_STARTS = ('on_trajectory', 'follower_initial_pose')
+MIN_PERIOD_S, MAX_PERIOD_S = 1e-4, 1.0  # control periods the integrators and nodes are meant for
+MAX_DURATION_S = 1e5  # about a day of simulated time: beyond it step counts stop being sensible
 
 
 def resolve_scenario_path(name_or_path: str | Path) -> Path:
@@ -51,18 +53,26 @@ def scenario_names() -> list[str]:
     return sorted(p.stem for p in SCENARIO_DIR.glob('*.yaml') if not p.stem.startswith('_'))
 
 
+def _file_path(base: Path, name: Any, key: str) -> Path:
+    """``base / name`` resolved; a name that is not a usable path is a ConfigError naming ``key``."""
+    if not isinstance(name, str) or not name or '\x00' in name:
+        raise ConfigError(f'{key}: expected a file path, got {name!r}')
+    try:
+        return (base / name).resolve()
+    except (OSError, ValueError) as exc:
+        raise ConfigError(f'{key}: not a usable path {name!r} ({exc})') from None
+
+
 def _load_merged(path: Path, depth: int = 0) -> dict[str, Any]:
     if depth > 8:
         raise ConfigError(f'{path}: extends chain too deep (a cycle?)')
     data = load_yaml(path)
-    if isinstance(data.get('robot_file'), str):  # relative to the file that names it
-        data['robot_file'] = str((path.parent / data['robot_file']).resolve())
+    if 'robot_file' in data:  # relative to the file that names it
+        data['robot_file'] = str(_file_path(path.parent, data['robot_file'], f'{path.name}: robot_file'))
     base = data.pop('extends', None)
     if base is None:
         return data
-    if not isinstance(base, str):
-        raise ConfigError(f'{path}: extends: expected a file name, got {base!r}')
-    return deep_merge(_load_merged((path.parent / base).resolve(), depth + 1), data)
+    return deep_merge(_load_merged(_file_path(path.parent, base, f'{path.name}: extends'), depth + 1), data)
 
 
 def load_scenario_source(name_or_path: str | Path) -> tuple[dict[str, Any], Path]:
@@ -127,9 +137,13 @@ class WorldSpec:
                          'leader', 'wall'):
             if required not in data:
                 raise ConfigError(f'scenario.{required}: missing required key')
-        robot_file = (Path(base_dir) / str(data['robot_file'])).resolve()
+        robot_file = _file_path(Path(base_dir), data['robot_file'], 'robot_file')
         duration = as_positive(data['duration_s'], 'duration_s')
         period = as_positive(data['control_period_s'], 'control_period_s')
+        if not MIN_PERIOD_S <= period <= MAX_PERIOD_S:
+            raise ConfigError(f'control_period_s: expected {MIN_PERIOD_S:g} to {MAX_PERIOD_S:g} s, got {period:g}')
+        if duration > MAX_DURATION_S:
+            raise ConfigError(f'duration_s: expected at most {MAX_DURATION_S:g} s, got {duration:g}')
         if period > duration:
             raise ConfigError(f'control_period_s: must not exceed duration_s ({period} > {duration})')
         return cls(RobotConfig.from_file(robot_file), robot_file, duration, period,

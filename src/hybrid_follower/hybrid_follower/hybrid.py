@@ -94,8 +94,15 @@ class HybridConfig:
         return cls(HybridGains.from_dict(data.get('gains'), f'{key}.gains'), s_f,
                    choice(data.get('controller', 'hybrid_thesis'), f'{key}.controller', ALL_CONTROLLERS),
                    as_positive(data.get('jacobian_damping', 1e-6), f'{key}.jacobian_damping', allow_zero=True),
-                   as_positive(data.get('min_cos_theta', 1e-3), f'{key}.min_cos_theta'),
+                   _min_cos_theta(data.get('min_cos_theta', 1e-3), f'{key}.min_cos_theta'),
                    params)
+
+
+def _min_cos_theta(value: Any, key: str) -> float:
+    out = as_positive(value, key)
+    if out >= 1.0:
+        raise ConfigError(f'{key}: expected a number in (0, 1) (a bound on |cos θ|), got {out}')
+    return out
 
 
 @dataclass
