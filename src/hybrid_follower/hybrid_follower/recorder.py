@@ -35,6 +35,7 @@ from arm_sim.ros_common import (
     STATE_QOS,
     STATUS_QOS,
     TARGET_QOS,
+    make_executor,
 )
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
@@ -164,7 +165,7 @@ def main(argv: list[str] | None = None) -> int:
     import argparse
 
     import rclpy
-    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+    from rclpy.executors import ExternalShutdownException
 
     p = argparse.ArgumentParser(description='Record the hybrid graph into a rosbag2 (MCAP) bag.')
     p.add_argument('bag', type=Path)
@@ -183,7 +184,7 @@ def main(argv: list[str] | None = None) -> int:
     def stop(signum, _frame):
         raise KeyboardInterrupt
     signal.signal(signal.SIGTERM, stop)
-    executor = SingleThreadedExecutor()
+    executor = make_executor()
     executor.add_node(node)
     try:
         while rclpy.ok() and not node.failed:
