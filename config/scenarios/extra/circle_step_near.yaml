@@ -13,4 +13,9 @@ follower:
   force_reference: {axis: y, terms: [{type: constant, value: 10}, {type: step, time: 5.0, height: 10}]}
 wall:
   model: spring_damper   # the realistic default for runs that are not thesis reproductions (DESIGN 6)
-  spring_damper: {stiffness: 1.0e4, damping: 50.0}
+  # k = 2e3 N/m: below the largest stiffness the sampled force loop holds with a one-step sensing
+  # delay (3131 N/m, python -m hybrid_follower.stability --delay-steps 1). In realtime the
+  # state -> command latency (p50 ~1.4 ms, p99 ~3 ms) and commands that miss their tick act like
+  # such a delay: at k = 1e4 (stable in lockstep, k_max 16266 N/m without delay) the realtime run
+  # bounces (force RMS error ~27 N), at 2e3 it tracks to ~1 mN.
+  spring_damper: {stiffness: 2.0e3, damping: 50.0}
