@@ -228,12 +228,34 @@ class _TaskLaw:
         self._euler = state.pose[3:]
         return terms, state, force
 
+    def _errors(self, q, qd, leader: LeaderMotion, wrench, force_desired, wrench_frame):
+        """Measurements plus the thesis's errors X_e (4.21), Ẋ_e (4.23), F_e (4.22)."""
+        terms, state, force = self._measure(q, qd, wrench, wrench_frame)
+        return (terms, state, force, pose_error(leader.pose, state.pose), leader.velocity - state.velocity,
+                force_desired - force)
+
     def _id(self, terms, state, u):
         return inverse_dynamics_torque(terms, state, u, self.config.jacobian_damping)
 
 
+class _IntegralLaw(_TaskLaw):
+    """A law with one bounded integrator of F_e on the S_f axes (gain and bound named by the class)."""
+
+    integral_gain = ''
+    integral_limit = ''
+
+    def __init__(self, model: ArmModel, config: HybridConfig, params: dict[str, Any], period: float) -> None:
+        super().__init__(model, config, params, period)
+        self.integrator = BoundedIntegrator(self._s_f, params[self.integral_gain], params[self.integral_limit],
+                                            period, params['integrate_above_N'])
+
+    def reset(self) -> None:
+        super().reset()
+        self.integrator.reset()
+
+
 # --- the laws -------------------------------------------------------------------------------------
-class RaibertCraigController(_TaskLaw):
+class RaibertCraigController(_IntegralLaw):
     """Raibert & Craig (1981), hybrid position/force control (thesis 3.2.2, eqs. 3.5-3.11).
 
     Errors are selected in the constraint frame (= world here) and mapped to the joints, position by
@@ -249,6 +271,7 @@ class RaibertCraigController(_TaskLaw):
     """
 
     name = 'raibert_craig'
+    integral_gain, integral_limit = 'K_fI', 'force_integral_limit_N'
 
     def __init__(self, model, config, params, period) -> None:
         super().__init__(model, config, params, period)
@@ -258,19 +281,10 @@ class RaibertCraigController(_TaskLaw):
             raise ConfigError(f'controllers.raibert_craig.gain_pose: {exc}') from None
         self.gain_configuration = q_c
         self.gain_matrix = model.terms(model.new_data(), q_c, np.zeros(6)).mass_matrix  # M_c
-        self.integrator = BoundedIntegrator(self._s_f, params['K_fI'], params['force_integral_limit_N'], period,
-                                            params['integrate_above_N'])
-
-    def reset(self) -> None:
-        super().reset()
-        self.integrator.reset()
 
     def compute(self, q, qd, leader: LeaderMotion, wrench, force_desired, wrench_frame: str = 'world') -> HybridOutput:
         p = self.params
-        terms, state, force = self._measure(q, qd, wrench, wrench_frame)
-        x_e = pose_error(leader.pose, state.pose)
-        xd_e = leader.velocity - state.velocity
-        f_e = force_desired - force
+        terms, state, force, x_e, xd_e, f_e = self._errors(q, qd, leader, wrench, force_desired, wrench_frame)
         u = self._s_p * (p['K_pp'] * x_e + p['K_pd'] * xd_e)
         q_e = damped_solve(state.analytical_jacobian, u, self.config.jacobian_damping)  # 3.6-3.7
         z = self.integrator.update(f_e, force)
@@ -279,7 +293,7 @@ class RaibertCraigController(_TaskLaw):
         return HybridOutput(tau, state.pose, state.velocity, x_e, xd_e, f_e, u, force)
 
 
-class YoshikawaController(_TaskLaw):
+class YoshikawaController(_IntegralLaw):
     """Yoshikawa (1987), dynamic hybrid control, in the thesis's simplified constant-constraint form (3.2.3).
 
     Constraint frame E = I (constant, = world), E_F = rows of S_f, E_P = rows of S_p, Ė_F = 0, with
@@ -297,22 +311,11 @@ class YoshikawaController(_TaskLaw):
     """
 
     name = 'yoshikawa'
-
-    def __init__(self, model, config, params, period) -> None:
-        super().__init__(model, config, params, period)
-        self.integrator = BoundedIntegrator(self._s_f, params['K_fI'], params['force_integral_limit_N'], period,
-                                            params['integrate_above_N'])
-
-    def reset(self) -> None:
-        super().reset()
-        self.integrator.reset()
+    integral_gain, integral_limit = 'K_fI', 'force_integral_limit_N'
 
     def compute(self, q, qd, leader: LeaderMotion, wrench, force_desired, wrench_frame: str = 'world') -> HybridOutput:
         p = self.params
-        terms, state, force = self._measure(q, qd, wrench, wrench_frame)
-        x_e = pose_error(leader.pose, state.pose)
-        xd_e = leader.velocity - state.velocity
-        f_e = force_desired - force
+        terms, state, force, x_e, xd_e, f_e = self._errors(q, qd, leader, wrench, force_desired, wrench_frame)
         r_epd = leader.acceleration + p['K_pd'] * xd_e + p['K_pp'] * x_e
         u = self._s_p * r_epd - self._s_f * p['K_fd'] * state.velocity
         z = self.integrator.update(f_e, force)
@@ -321,7 +324,7 @@ class YoshikawaController(_TaskLaw):
         return HybridOutput(tau, state.pose, state.velocity, x_e, xd_e, f_e, u, force)
 
 
-class ParallelController(_TaskLaw):
+class ParallelController(_IntegralLaw):
     """Chiaverini & Sciavicco (1993), parallel force/position control, task-space inverse dynamics.
 
     The position loop acts on *all* axes (no S_p); a PI force loop shifts its reference along the
@@ -336,22 +339,11 @@ class ParallelController(_TaskLaw):
     """
 
     name = 'parallel'
-
-    def __init__(self, model, config, params, period) -> None:
-        super().__init__(model, config, params, period)
-        self.integrator = BoundedIntegrator(self._s_f, params['C_I'], params['position_offset_limit_m'], period,
-                                            params['integrate_above_N'])
-
-    def reset(self) -> None:
-        super().reset()
-        self.integrator.reset()
+    integral_gain, integral_limit = 'C_I', 'position_offset_limit_m'
 
     def compute(self, q, qd, leader: LeaderMotion, wrench, force_desired, wrench_frame: str = 'world') -> HybridOutput:
         p = self.params
-        terms, state, force = self._measure(q, qd, wrench, wrench_frame)
-        x_e = pose_error(leader.pose, state.pose)
-        xd_e = leader.velocity - state.velocity
-        f_e = force_desired - force
+        terms, state, force, x_e, xd_e, f_e = self._errors(q, qd, leader, wrench, force_desired, wrench_frame)
         z = self.integrator.update(f_e, force)
         x_f = self._s_f * (p['C_P'] * f_e + p['C_I'] * z)
         u = leader.acceleration + p['K_D'] * xd_e + p['K_P'] * (x_e + x_f)
@@ -377,10 +369,7 @@ class ImpedanceController(_TaskLaw):
 
     def compute(self, q, qd, leader: LeaderMotion, wrench, force_desired, wrench_frame: str = 'world') -> HybridOutput:
         p = self.params
-        terms, state, force = self._measure(q, qd, wrench, wrench_frame)
-        x_e = pose_error(leader.pose, state.pose)
-        xd_e = leader.velocity - state.velocity
-        f_e = force_desired - force
+        terms, state, force, x_e, xd_e, f_e = self._errors(q, qd, leader, wrench, force_desired, wrench_frame)
         h = f_e if p['force_reference'] else -force
         u = leader.acceleration + (p['D_d'] * xd_e + p['K_d'] * x_e + h) / p['M_d']
         tau = self._id(terms, state, u) + terms.jacobian.T @ force
@@ -434,10 +423,7 @@ class AdmittanceController(_TaskLaw):
 
     def compute(self, q, qd, leader: LeaderMotion, wrench, force_desired, wrench_frame: str = 'world') -> HybridOutput:
         p = self.params
-        terms, state, force = self._measure(q, qd, wrench, wrench_frame)
-        x_e = pose_error(leader.pose, state.pose)
-        xd_e = leader.velocity - state.velocity
-        f_e = force_desired - force
+        terms, state, force, x_e, xd_e, f_e = self._errors(q, qd, leader, wrench, force_desired, wrench_frame)
         off, vel, acc = self._offset_reference(f_e)
         u = leader.acceleration + acc + p['K_pd'] * (xd_e + vel) + p['K_pp'] * (x_e + off)
         tau = self._id(terms, state, u) + terms.jacobian.T @ force
