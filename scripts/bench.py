@@ -117,13 +117,21 @@ def bench_graph(duration: float, followers: int) -> dict[str, float]:
 REALTIME_SCENARIO = Path(__file__).resolve().parents[1] / 'config' / 'scenarios' / 'extra' / 'circle_step_near.yaml'
 
 
-def bench_realtime(seconds: float, followers: int) -> dict[str, float]:
-    """Realtime graph on the wall clock: period jitter, state -> command latency, missed cycles."""
-    from hybrid_follower.graph_runner import run_graph
+def bench_realtime(seconds: float, followers: int) -> dict[str, object]:
+    """Realtime graph on the wall clock: period jitter, state -> command latency, missed cycles.
+
+    A run that fails (e.g. a plant diverging when latency destabilises the contact) is reported as
+    such with the reason, not as a crash of the benchmark.
+    """
+    from hybrid_follower.bag_analysis import BagAnalysisError
+    from hybrid_follower.graph_runner import GraphRunError, run_graph
     sc = load_scenario(REALTIME_SCENARIO).with_duration(seconds)
     with tempfile.TemporaryDirectory() as tmp:
-        m = run_graph(sc, Path(tmp) / 'run', mode='realtime', plots=False, followers=followers)
-    return {'followers': followers, **m['realtime']}
+        try:
+            m = run_graph(sc, Path(tmp) / 'run', mode='realtime', plots=False, followers=followers)
+        except (GraphRunError, BagAnalysisError) as exc:
+            return {'followers': followers, 'failed': str(exc).splitlines()[0], 'missed_cycles': -1, 'cycles': 0}
+    return {'followers': followers, 'force_error_rms_N': m['force_error_rms_N'], **m['realtime']}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -171,6 +179,9 @@ def print_table(out: dict[str, object]) -> None:
     for s in out.get('lockstep_scaling', []):
         print(f"lockstep followers={s['followers']}: rtf {s['lockstep_rtf']:.2f} (wall {s['lockstep_wall_s']:.2f} s)")
     for r in out.get('realtime', []):
+        if 'failed' in r:
+            print(f"realtime followers={r['followers']}: FAILED - {r['failed']}")
+            continue
         print(f"realtime followers={r['followers']}: jitter p50/p99/max {r.get('jitter_p50_ms', float('nan')):.2f}/"
               f"{r.get('jitter_p99_ms', float('nan')):.2f}/{r.get('jitter_max_ms', float('nan')):.2f} ms, latency "
               f"p50/p99 {r.get('latency_p50_ms', float('nan')):.2f}/{r.get('latency_p99_ms', float('nan')):.2f} ms, "

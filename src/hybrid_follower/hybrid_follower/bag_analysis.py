@@ -78,10 +78,17 @@ def topic_counts(bag: Path) -> dict[str, int]:
         return {c.topic: c.msgcount for c in reader.connections}
 
 
+LAST_SKIPPED = 0  # steps left out by the last timeseries_from_bag(skip_incomplete=True)
+
+
 def timeseries_from_bag(bag: Path, scenario: Scenario, follower: str = 'follower',
-                        leader: str = 'leader', partial: bool = False) -> np.ndarray:
+                        leader: str = 'leader', partial: bool = False, skip_incomplete: bool = False) -> np.ndarray:
     """Rows = commanded steps. ``partial``: stop at the first step lacking a message (a run that was
-    killed) instead of raising :class:`BagAnalysisError`."""
+    killed) instead of raising :class:`BagAnalysisError`. ``skip_incomplete``: leave such steps out
+    and go on (realtime runs, where a step's leader state can miss the follower's tick); their number
+    is in :data:`LAST_SKIPPED`."""
+    global LAST_SKIPPED
+    LAST_SKIPPED = 0
     topics = [f'/{follower}/joint_states', f'/{follower}/joint_command', f'/{follower}/wrench',
               f'/{leader}/joint_state_full']
     msgs = read_messages(bag, topics)
@@ -104,6 +111,9 @@ def timeseries_from_bag(bag: Path, scenario: Scenario, follower: str = 'follower
         except KeyError as exc:
             if partial:
                 break
+            if skip_incomplete:
+                LAST_SKIPPED += 1
+                continue
             raise BagAnalysisError(f'{bag}: step {k} (t = {stamp * 1e-9:.2f} s) lacks a message ({exc})') from None
         q, qd = np.asarray(js.position, dtype=float), np.asarray(js.velocity, dtype=float)
         point = lf.points[0]

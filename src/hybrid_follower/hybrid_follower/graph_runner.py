@@ -308,7 +308,9 @@ def run_graph(scenario: Scenario, out_dir: Path, mode: str = 'lockstep', plots: 
         raise GraphRunError(f'{failure}\n{run.stop_note()}; {bag_note}')
     if codes.get('recorder') not in (0, None):
         raise GraphRunError(f'node recorder exited with status {codes["recorder"]}; {bag_note}')
-    ts = timeseries_from_bag(out_dir / 'bag', scenario, namespaces[0])
+    ts = timeseries_from_bag(out_dir / 'bag', scenario, namespaces[0], skip_incomplete=mode == 'realtime')
+    from hybrid_follower import bag_analysis
+    incomplete = bag_analysis.LAST_SKIPPED
     counters = status_summary(out_dir / 'bag', namespaces)
     loop = loop_wall_time(out_dir / 'bag')
     metrics = compute_metrics(ts, scenario, mode=mode, wall_time_s=loop if loop else wall,
@@ -320,13 +322,15 @@ def run_graph(scenario: Scenario, out_dir: Path, mode: str = 'lockstep', plots: 
     if len(namespaces) > 1:
         metrics['per_follower'] = {}
         for ns in namespaces:
-            m = compute_metrics(timeseries_from_bag(out_dir / 'bag', scenario, ns), scenario, mode=mode,
+            m = compute_metrics(timeseries_from_bag(out_dir / 'bag', scenario, ns, skip_incomplete=mode == 'realtime'),
+                                scenario, mode=mode,
                                 wall_time_s=metrics['wall_time_s'])
             metrics['per_follower'][ns] = {k: m[k] for k in ('rms_position_error_m', 'force_error_rms_N',
                                                              'peak_force_N', 'first_contact_time_s')}
     metrics['total_wall_time_s'] = wall  # including process start-up and discovery
     if mode == 'realtime':
         metrics['realtime'] = realtime_timing(out_dir / 'bag', ['leader', *namespaces], scenario.control_period)
+        metrics['realtime']['incomplete_steps'] = incomplete  # commanded steps lacking a state or wrench in the bag
     write_run_outputs(ts, scenario, out_dir, metrics, plots=plots)
     return metrics
 
