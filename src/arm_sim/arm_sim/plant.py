@@ -10,7 +10,6 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-import pinocchio as pin
 
 from arm_sim.config import ConfigError, as_int, as_mapping, check_keys, choice
 from arm_sim.contact import Wall
@@ -64,10 +63,6 @@ class ArmPlant:
         self.qd = np.zeros(N_JOINTS) if qd0 is None else np.array(qd0, dtype=float)
         if self.q.shape != (N_JOINTS,) or self.qd.shape != (N_JOINTS,):
             raise ValueError(f'plant: q0 and qd0 must have {N_JOINTS} entries')
-        self._last_joint = model.model.frames[model.flange_frame_id].parentJoint
-        self._fext = pin.StdVec_Force()
-        for _ in range(model.model.njoints):
-            self._fext.append(pin.Force.Zero())
         # Torque held before the first command: the gravity/Coriolis hold (q̈ = 0 at start).
         self.tau = model.inverse_dynamics(self.data, self.q, self.qd, np.zeros(N_JOINTS))
 
@@ -81,29 +76,11 @@ class ArmPlant:
         return self.wall.wrench(p, v)
 
     def acceleration(self, q: np.ndarray, qd: np.ndarray, tau: np.ndarray) -> np.ndarray:
-        """q̈ from (2.3), M q̈ + C q̇ + g + J^T F = τ, with the contact wrench of this state.
-
-        The reaction -F acts on the last link at the flange point; it is handed to ABA as an
-        external spatial force on joint 6 (what J^T F is, without forming J).
-        """
-        if self.wall is None:
-            return pin.aba(self.arm.model, self.data, q, qd, tau).copy()
-        p, v = self.arm.flange_point_state(self.data, q, qd)  # also leaves oMi of this state in data
-        if not self.wall.in_range(p):
-            return pin.aba(self.arm.model, self.data, q, qd, tau).copy()
-        wrench = self.wall.wrench(p, v)
-        if not wrench.any():
-            return pin.aba(self.arm.model, self.data, q, qd, tau).copy()
-        joint = self.data.oMi[self._last_joint]
-        fx, fy, fz, mx, my, mz = (-wrench).tolist()  # wrench on the robot
-        rx, ry, rz = (p - joint.translation).tolist()  # lever from joint 6's origin to the flange point
-        spatial = np.array([fx, fy, fz, ry * fz - rz * fy + mx, rz * fx - rx * fz + my,
-                            rx * fy - ry * fx + mz])  # [f; r x f + m], world axes
-        rot_t = joint.rotation.T
-        spatial[:3] = rot_t @ spatial[:3]
-        spatial[3:] = rot_t @ spatial[3:]
-        self._fext[self._last_joint] = pin.Force(spatial)
-        return pin.aba(self.arm.model, self.data, q, qd, tau, self._fext).copy()
+        """q̈ from (2.3), M q̈ + C q̇ + g + J^T F = τ, with the contact wrench of this state."""
+        wrench = self.contact_wrench(q, qd)
+        if wrench.any():
+            tau = tau - self.arm.jacobian(self.data, q).T @ wrench
+        return self.arm.forward_dynamics(self.data, q, qd, tau)
 
     def measured_acceleration(self) -> np.ndarray:
         """q̈ at the current state under the torque being applied (what an accelerometer reads)."""
