@@ -21,9 +21,12 @@ the graph must reproduce the headless loop bit for bit, so the data path may not
     ``SENSOR_QOS`` is deliberately *not* rclpy's ``qos_profile_sensor_data`` (best effort): the
     simulated wrist sensor is part of the deterministic loop.
 ``CLOCK_QOS``
-    reliable, keep-last 10, volatile. The coordinator only publishes t_0 after the plants' /clock
-    subscriptions are matched (it polls the match count), so no history is needed; volatile keeps the
-    publisher compatible with every subscriber, including rclpy's own best-effort ``/clock``
+    the coordinator's writer: reliable, transient-local, history ``HISTORY_DEPTH``. The coordinator
+    publishes t_0 once the /clock subscriptions are matched *as it sees them*; discovery is
+    asymmetric, so a reader (seen on a loaded machine: the recorder) can still miss the first
+    samples - transient-local history lets a late reader (the recorder, a plant) still get them; a
+    plant acts on the newest step it has seen, so history is harmless. A transient-local writer is
+    compatible with volatile and best-effort readers too, including rclpy's own ``/clock``
     subscription of nodes run with ``use_sim_time``.
 ``STATUS_QOS``, ``TARGET_QOS``
     reliable, keep-last 10, volatile: diagnostics and operator input, compatible with any peer.
@@ -41,6 +44,7 @@ from __future__ import annotations
 import array
 import math
 import os
+import signal
 import time
 from collections.abc import Callable, Sequence
 from typing import Any
@@ -53,6 +57,7 @@ from rclpy.exceptions import ParameterException
 from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
 
 from arm_sim import validation
@@ -76,9 +81,9 @@ SENSOR_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=HISTORY_DEPTH, re
                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
 """``wrench`` of the simulated wrist sensor: part of the deterministic loop, so reliable."""
 
-CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
-                       durability=DurabilityPolicy.VOLATILE)
-"""``/clock``: reliable, volatile (the coordinator waits for matched subscribers before t_0)."""
+CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=HISTORY_DEPTH, reliability=ReliabilityPolicy.RELIABLE,
+                       durability=DurabilityPolicy.TRANSIENT_LOCAL)
+"""``/clock``: reliable, transient-local writer history (see the module docstring)."""
 
 STATUS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
                         durability=DurabilityPolicy.VOLATILE)
@@ -289,6 +294,32 @@ def make_executor(kind: str | None = None) -> Executor:
     return SingleThreadedExecutor()
 
 
+class StopRequest:
+    """SIGINT/SIGTERM set a flag that the spin loop checks between ``spin_once`` calls.
+
+    rclpy's own handlers (which shut the context down from inside the signal) are not installed:
+    with the EventsExecutor that path occasionally left a node waiting past the orchestrator's grace
+    period. A flag checked at least every ``spin_once`` timeout (0.1 s) stops every node promptly.
+    """
+
+    def __init__(self) -> None:
+        self.signal: int | None = None
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, self._set)
+
+    def _set(self, signum: int, _frame: Any) -> None:
+        self.signal = signum
+
+    def __bool__(self) -> bool:
+        return self.signal is not None
+
+
+def init_rclpy(args: list[str] | None) -> StopRequest:
+    """``rclpy.init`` without rclpy's signal handlers, and our :class:`StopRequest` instead."""
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    return StopRequest()
+
+
 def run_node(factory: Callable[[], Node], args: list[str] | None = None,
              done: Callable[[Node], bool] | None = None) -> int:
     """The ros2/demos ``main()`` idiom, shared by every node of the graph; returns the exit status.
@@ -304,7 +335,7 @@ def run_node(factory: Callable[[], Node], args: list[str] | None = None,
     """
     logger = rclpy.logging.get_logger(getattr(factory, '__name__', 'node'))
     try:
-        rclpy.init(args=args)
+        stop = init_rclpy(args)
     except Exception as exc:  # rclpy raises RCLError (not exported) for unparsable arguments / files
         logger.fatal(f'refusing to start: cannot parse the ROS arguments: {one_line(exc)}')
         return 1
@@ -317,7 +348,7 @@ def run_node(factory: Callable[[], Node], args: list[str] | None = None,
             return 1
         executor = make_executor()
         executor.add_node(node)
-        while rclpy.ok() and not (done is not None and done(node)):
+        while rclpy.ok() and not stop and not (done is not None and done(node)):
             executor.spin_once(timeout_sec=0.1)
         return int(getattr(node, 'exit_status', 0))
     except (KeyboardInterrupt, ExternalShutdownException):

@@ -23,7 +23,6 @@ A write error (full disk, folder removed) stops the recorder with status 2 and a
 from __future__ import annotations
 
 import json
-import signal
 import sys
 from pathlib import Path
 
@@ -35,6 +34,7 @@ from arm_sim.ros_common import (
     STATE_QOS,
     STATUS_QOS,
     TARGET_QOS,
+    init_rclpy,
     make_executor,
 )
 from rclpy.node import Node
@@ -146,7 +146,7 @@ class BagRecorder(Node):
         if not self._pending and self._clock_sub is None:
             conn, type_name, qos = self._clock_args
             self._clock_sub = self.create_subscription(_ros_class(type_name), '/clock', self._writer_cb('/clock', conn),
-                                                       qos, raw=True)
+                                                       _deep(qos), raw=True)
             self._ready_timer.cancel()
             self.get_logger().info('recorder ready: every data topic matched')
 
@@ -173,21 +173,18 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument('--leader', default='leader')
     p.add_argument('--info', default='{}', help='JSON written to run_info.json beside the bag')
     args, ros_args = p.parse_known_args(argv)
-    rclpy.init(args=ros_args)
+    stop = init_rclpy(ros_args)
     topics = graph_topics(args.followers, args.leader)
-    optional = {t for t in topics if t.endswith('/target_wrench') or t.endswith('/status')}
+    optional = {t for t in topics if t.endswith('/target_wrench')}  # status is waited for: it is in the loop's record
     node = BagRecorder(args.bag, topics, optional)
     info = json.loads(args.info)
     info['software_version'] = SOFTWARE_VERSION
     (args.bag.parent / 'run_info.json').write_text(json.dumps(info, indent=2) + '\n')
 
-    def stop(signum, _frame):
-        raise KeyboardInterrupt
-    signal.signal(signal.SIGTERM, stop)
     executor = make_executor()
     executor.add_node(node)
     try:
-        while rclpy.ok() and not node.failed:
+        while rclpy.ok() and not stop and not node.failed:
             executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
