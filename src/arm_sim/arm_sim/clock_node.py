@@ -53,6 +53,8 @@ from arm_sim.ros_common import (
 )
 
 POLL_PERIOD_S = 0.02  # start-up polling and watchdog, wall clock
+REANNOUNCE_AFTER_S = 0.2  # repeat the current clock when no step has completed for this long
+START_SIGNAL_S = 0.5  # realtime: how long t_0 is repeated before the coordinator finishes
 
 
 class LockstepClock(Node):
@@ -94,6 +96,7 @@ class LockstepClock(Node):
         self._created = time.monotonic()
         self._started: float | None = None
         self._last_progress = self._created
+        self._last_announce = self._created
 
         self._clock_pub = self.create_publisher(Clock, CLOCK_TOPIC, CLOCK_QOS)
         self._command_subs = {
@@ -127,12 +130,24 @@ class LockstepClock(Node):
                 self._started = self._last_progress = now
                 self.get_logger().info('graph ready: publishing t_0')
                 self._publish_clock(0)
-                if self.start_only:
-                    self.done = True
-                    self.wall_time_s = 0.0
             elif self.startup_timeout and now - self._created > self.startup_timeout:
                 self._fail(f'graph not ready after {self.startup_timeout} s: ' + '; '.join(missing))
             return
+        if self.start_only:
+            # Realtime start signal: repeat t_0 briefly (a plant may have missed the first sample),
+            # then finish; plants start their timers on the first /clock they receive.
+            if now - self._started >= START_SIGNAL_S:
+                self.done = True
+                self.wall_time_s = 0.0
+            elif now - self._last_announce >= 0.05:
+                self._last_announce = now
+                self._clock_pub.publish(Clock(clock=step_stamp(0, self.period)))
+            return
+        if now - self._last_progress > REANNOUNCE_AFTER_S and now - self._last_announce > REANNOUNCE_AFTER_S:
+            # Discovery is asymmetric: a plant can be matched as this writer sees it and still miss
+            # the sample. Repeating the current step's clock is idempotent for every reader.
+            self._last_announce = now
+            self._clock_pub.publish(Clock(clock=step_stamp(self.k, self.period)))
         if self.step_timeout and now - self._last_progress > self.step_timeout:
             waiting = [ns for ns in self.plants if ns not in self._answered]
             self._fail(f'step {self.k} (t = {self.k * self.period:.3f} s) not completed after {self.step_timeout} s: '

@@ -86,7 +86,7 @@ from arm_sim.model import ArmModel
 from arm_sim.plant import ArmPlant
 from arm_sim.robot_config import N_JOINTS
 from arm_sim.ros_common import (
-    CLOCK_QOS,
+    CLOCK_READER_QOS,
     CLOCK_TOPIC,
     COMMAND_QOS,
     STATE_QOS,
@@ -169,7 +169,7 @@ class PlantNode(Node):
         self._command_sub = self.create_subscription(
             JointState, 'joint_command', self._on_command,
             COMMAND_QOS if clock_mode == 'lockstep' else latest_only(COMMAND_QOS))
-        self._clock_sub = self.create_subscription(Clock, CLOCK_TOPIC, self._on_clock, CLOCK_QOS)
+        self._clock_sub = self.create_subscription(Clock, CLOCK_TOPIC, self._on_clock, CLOCK_READER_QOS)
         self._timer = None
         self.get_logger().info(f'{arm} plant ready ({clock_mode}, T = {self.period} s, joints {self.joint_names[0]}..)')
 

@@ -24,10 +24,12 @@ the graph must reproduce the headless loop bit for bit, so the data path may not
     the coordinator's writer: reliable, transient-local, history ``HISTORY_DEPTH``. The coordinator
     publishes t_0 once the /clock subscriptions are matched *as it sees them*; discovery is
     asymmetric, so a reader (seen on a loaded machine: the recorder) can still miss the first
-    samples - transient-local history lets a late reader (the recorder, a plant) still get them; a
-    plant acts on the newest step it has seen, so history is harmless. A transient-local writer is
-    compatible with volatile and best-effort readers too, including rclpy's own ``/clock``
-    subscription of nodes run with ``use_sim_time``.
+    samples - transient-local history lets the recorder, which reads transient-local, still get
+    them. A transient-local writer is compatible with volatile and best-effort readers too,
+    including rclpy's own ``/clock`` subscription of nodes run with ``use_sim_time``. The plants read
+    volatile (``CLOCK_READER_QOS``) so that any clock source matches them; a plant that missed a
+    clock sample gets it again from the coordinator's re-announcement (it repeats the current
+    step's clock when nothing has moved for 0.2 s; a repeated stamp is idempotent).
 ``STATUS_QOS``, ``TARGET_QOS``
     reliable, keep-last 10, volatile: diagnostics and operator input, compatible with any peer.
 
@@ -84,6 +86,10 @@ SENSOR_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=HISTORY_DEPTH, re
 CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=HISTORY_DEPTH, reliability=ReliabilityPolicy.RELIABLE,
                        durability=DurabilityPolicy.TRANSIENT_LOCAL)
 """``/clock``: reliable, transient-local writer history (see the module docstring)."""
+
+CLOCK_READER_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
+                              durability=DurabilityPolicy.VOLATILE)
+"""How the plants read /clock: volatile, so any clock source matches (``ros2 bag play --clock``)."""
 
 STATUS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
                         durability=DurabilityPolicy.VOLATILE)
