@@ -144,6 +144,12 @@ def main(argv: list[str] | None = None) -> int:
         results[label] = metrics
         print(f'{label}: {args.mode} run done in {metrics["wall_time_s"]:.2f} s '
               f'(real-time factor {metrics["real_time_factor"]:.1f}); results in {out}')
+        where = [f'metrics {out / "metrics.json"}']
+        if (out / 'bag').exists():
+            where.append(f'bag {out / "bag"}')
+        if (out / 'plots').exists():
+            where.append(f'plots {out / "plots"}')
+        print('  ' + ', '.join(where))
         print(json.dumps(metrics, indent=2))
     if args.all and results:
         parent = args.out or ROOT / 'runs' / f'all-{stamp}'
