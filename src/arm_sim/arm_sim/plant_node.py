@@ -90,6 +90,7 @@ from arm_sim.ros_common import (
     CLOCK_TOPIC,
     COMMAND_QOS,
     STATE_QOS,
+    CountsDrops,
     DropCounter,
     MessageError,
     declare,
@@ -109,7 +110,7 @@ ARMS = ('leader', 'follower')
 CLOCK_MODES = ('lockstep', 'realtime')
 
 
-class PlantNode(Node):
+class PlantNode(CountsDrops, Node):
     """Integrates one arm; lockstep on ``/clock`` or free-running on a wall-clock timer."""
 
     def __init__(self, scenario: WorldSpec | None = None, node_name: str = 'plant', **kwargs) -> None:
@@ -277,13 +278,6 @@ class PlantNode(Node):
         p.step(joint_hold_torque(self.model, self._hold_data, p.q, p.qd, self._hold_reference), self.period)
         self.held_periods += 1
 
-    @property
-    def dropped(self) -> int:
-        return self._drops.total
-
-    @property
-    def dropped_by_reason(self) -> dict[str, int]:
-        return dict(self._drops.by_reason)
 
 
 def main(args: list[str] | None = None) -> int:

@@ -207,6 +207,35 @@ def set_wrench(wrench: Any, values: np.ndarray) -> None:
 
 # --- dropped messages ---------------------------------------------------------------------------
 
+class CountsDrops:
+    """Mixin for nodes holding a :class:`DropCounter` in ``self._drops``: ``dropped``, ``dropped_by_reason``."""
+
+    _drops: DropCounter
+
+    @property
+    def dropped(self) -> int:
+        return self._drops.total
+
+    @property
+    def dropped_by_reason(self) -> dict[str, int]:
+        return dict(self._drops.by_reason)
+
+
+def declare_graph_node(node: Node, default_namespace: str) -> tuple[str, str, list[str]]:
+    """The parameters every state-driven node shares: ``scenario_file``, ``clock_mode`` and
+    ``joint_name_prefix``; validated (unknown parameters refused). Returns (scenario_file,
+    clock_mode, the expected joint names)."""
+    scenario_file = declare(node, 'scenario_file', '', 'Scenario name (config/scenarios) or scenario file path')
+    clock_mode = declare(node, 'clock_mode', 'lockstep',
+                         "'lockstep' or 'realtime' (realtime: act on the newest input only)")
+    prefix = declare(node, 'joint_name_prefix', '', "Expected joint names <prefix>1..6 ('' = '<ns>_joint_')")
+    require(clock_mode in ('lockstep', 'realtime'), 'clock_mode',
+            f"expected 'lockstep' or 'realtime', got {clock_mode!r}")
+    reject_unknown_parameters(node)
+    ns = node.get_namespace().strip('/').rsplit('/', 1)[-1] or default_namespace
+    return scenario_file, clock_mode, [f'{prefix or ns + "_joint_"}{i}' for i in range(1, N_JOINTS + 1)]
+
+
 class DropCounter:
     """Counts dropped messages per reason (:data:`DROP_REASONS`) and logs them, throttled per reason.
 

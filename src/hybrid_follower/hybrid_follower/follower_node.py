@@ -114,6 +114,7 @@ from arm_sim.ros_common import (
     STATE_QOS,
     STATUS_QOS,
     TARGET_QOS,
+    CountsDrops,
     DropCounter,
     MessageError,
     ParameterError,
@@ -197,7 +198,7 @@ def _check_gain(name: str, value) -> str | None:
     return None
 
 
-class FollowerNode(Node):
+class FollowerNode(CountsDrops, Node):
     """Pairs leader state, follower state and wrench by stamp and publishes the hybrid torque."""
 
     def __init__(self, scenario: Scenario | None = None, node_name: str = 'follower_controller', **kwargs) -> None:
@@ -299,13 +300,6 @@ class FollowerNode(Node):
         self.get_logger().info(f'follower controller ready ({config.controller}, leader q̈ {acc_source}, {clock_mode})')
 
     # --- counters (read by tests and the status) ---------------------------------------------
-    @property
-    def dropped(self) -> int:
-        return self._drops.total
-
-    @property
-    def dropped_by_reason(self) -> dict[str, int]:
-        return dict(self._drops.by_reason)
 
     @property
     def saturated(self) -> int:

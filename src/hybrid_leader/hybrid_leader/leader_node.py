@@ -31,18 +31,17 @@ import time
 import numpy as np
 from arm_sim.model import ArmModel
 from arm_sim.plant import saturate
-from arm_sim.robot_config import N_JOINTS
 from arm_sim.ros_common import (
     COMMAND_QOS,
     STATE_QOS,
+    CountsDrops,
     DropCounter,
     MessageError,
-    declare,
+    declare_graph_node,
     joint_state,
     joint_state_vectors,
     latest_only,
     period_ns,
-    reject_unknown_parameters,
     require,
     run_node,
     stamp_to_ns,
@@ -57,26 +56,18 @@ from hybrid_leader.tracking import LeaderSetup, TrackingController, load_leader_
 MAX_LEAD_PERIODS = 10  # a state stamped further ahead of the newest accepted one is 'stamp_future'
 
 
-class LeaderNode(Node):
+class LeaderNode(CountsDrops, Node):
     """Answers every leader state t_k with the tracking torque for X_d(t_k)."""
 
     def __init__(self, scenario: LeaderSetup | None = None, node_name: str = 'leader_controller', **kwargs) -> None:
         super().__init__(node_name, **kwargs)
-        scenario_file = declare(self, 'scenario_file', '', 'Scenario name (config/scenarios) or scenario file path')
-        clock_mode = declare(self, 'clock_mode', 'lockstep',
-                             "'lockstep' or 'realtime' (realtime: act on the newest input only)")
-        prefix = declare(self, 'joint_name_prefix', '', "Expected joint names <prefix>1..6 ('' = '<ns>_joint_')")
-        require(clock_mode in ('lockstep', 'realtime'), 'clock_mode',
-                f"expected 'lockstep' or 'realtime', got {clock_mode!r}")
-        reject_unknown_parameters(self)
+        scenario_file, clock_mode, self.joint_names = declare_graph_node(self, 'leader')
         if scenario is None:
             require(bool(scenario_file), 'scenario_file', 'required (a scenario name or a file path)')
             scenario = load_leader_setup(scenario_file)
         self.period = scenario.control_period
         self.limits = scenario.robot.torque_limits
         self.controller = TrackingController(ArmModel(scenario.robot), scenario.trajectory, scenario.gains)
-        ns = self.get_namespace().strip('/').rsplit('/', 1)[-1] or 'leader'
-        self.joint_names = [f'{prefix or ns + "_joint_"}{i}' for i in range(1, N_JOINTS + 1)]
         self._period_ns = period_ns(self.period)
         self._reference = StepReference(self._period_ns, clock_mode == 'realtime')
         self._drops = DropCounter(self.get_logger())
@@ -103,14 +94,6 @@ class LeaderNode(Node):
             self._drops('non_finite', f'step {k}: the tracking law gave a non-finite torque; no command')
             return
         self._pub.publish(joint_state(msg.header.stamp, self.joint_names, effort=tau))
-
-    @property
-    def dropped(self) -> int:
-        return self._drops.total
-
-    @property
-    def dropped_by_reason(self) -> dict[str, int]:
-        return dict(self._drops.by_reason)
 
 
 def main(args: list[str] | None = None) -> int:

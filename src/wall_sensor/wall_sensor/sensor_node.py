@@ -33,17 +33,16 @@ import time
 
 from arm_sim.contact import Wall
 from arm_sim.model import ArmModel
-from arm_sim.robot_config import N_JOINTS
 from arm_sim.ros_common import (
     SENSOR_QOS,
     STATE_QOS,
+    CountsDrops,
     DropCounter,
     MessageError,
-    declare,
+    declare_graph_node,
     joint_state_vectors,
     latest_only,
     period_ns,
-    reject_unknown_parameters,
     require,
     run_node,
     set_wrench,
@@ -59,18 +58,12 @@ from wall_sensor.sensor import ForceTorqueSensor, SensorSetup, load_sensor_setup
 MAX_LEAD_PERIODS = 10  # a state stamped further ahead of the newest accepted one is 'stamp_future'
 
 
-class WallSensorNode(Node):
+class WallSensorNode(CountsDrops, Node):
     """Measures the contact wrench of every follower state and publishes it like a real F/T sensor."""
 
     def __init__(self, scenario: SensorSetup | None = None, node_name: str = 'wall_sensor', **kwargs) -> None:
         super().__init__(node_name, **kwargs)
-        scenario_file = declare(self, 'scenario_file', '', 'Scenario name (config/scenarios) or scenario file path')
-        clock_mode = declare(self, 'clock_mode', 'lockstep',
-                             "'lockstep' or 'realtime' (realtime: act on the newest input only)")
-        prefix = declare(self, 'joint_name_prefix', '', "Expected joint names <prefix>1..6 ('' = '<ns>_joint_')")
-        require(clock_mode in ('lockstep', 'realtime'), 'clock_mode',
-                f"expected 'lockstep' or 'realtime', got {clock_mode!r}")
-        reject_unknown_parameters(self)
+        scenario_file, clock_mode, self.joint_names = declare_graph_node(self, 'follower')
         if scenario is None:
             require(bool(scenario_file), 'scenario_file', 'required (a scenario name or a file path)')
             scenario = load_sensor_setup(scenario_file)
@@ -78,8 +71,6 @@ class WallSensorNode(Node):
         self.frame_id = scenario.sensor.frame_id
         self.sensor = ForceTorqueSensor(ArmModel(scenario.robot), Wall(scenario.wall), scenario.sensor,
                                         scenario.control_period)
-        ns = self.get_namespace().strip('/').rsplit('/', 1)[-1] or 'follower'
-        self.joint_names = [f'{prefix or ns + "_joint_"}{i}' for i in range(1, N_JOINTS + 1)]
         self._period_ns = period_ns(self.period)
         self._reference = StepReference(self._period_ns, clock_mode == 'realtime')
         self._drops = DropCounter(self.get_logger())
@@ -104,14 +95,6 @@ class WallSensorNode(Node):
         out.header.frame_id = self.frame_id
         set_wrench(out.wrench, self.sensor.measure(q, qd))
         self._pub.publish(out)
-
-    @property
-    def dropped(self) -> int:
-        return self._drops.total
-
-    @property
-    def dropped_by_reason(self) -> dict[str, int]:
-        return dict(self._drops.by_reason)
 
 
 def main(args: list[str] | None = None) -> int:
