@@ -105,6 +105,8 @@ def assert_contiguous_up_to(steps: dict[str, list[int]], last: int) -> None:
     """
     for topic in LOOP_TOPICS:
         have = sorted(k for k in steps.get(topic, []) if k <= last)
+        if topic == '/clock':  # the coordinator may re-announce a step's clock (idempotent by design)
+            have = sorted(set(have))
         assert have == list(range(last + 1)), f'{topic}: missing {sorted(set(range(last + 1)) - set(have))[:5]}'
 
 

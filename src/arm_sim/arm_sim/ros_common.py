@@ -355,6 +355,17 @@ def init_rclpy(args: list[str] | None) -> StopRequest:
     return StopRequest()
 
 
+def release(executor: Executor | None, node: Node | None) -> None:
+    """Detach the node from its executor, shut the executor down, then destroy the node (destroying
+    a node the EventsExecutor still holds could block past the orchestrator's grace period)."""
+    if executor is not None:
+        if node is not None:
+            executor.remove_node(node)
+        executor.shutdown(timeout_sec=1.0)
+    if node is not None:
+        node.destroy_node()
+
+
 def run_node(factory: Callable[[], Node], args: list[str] | None = None,
              done: Callable[[Node], bool] | None = None) -> int:
     """The ros2/demos ``main()`` idiom, shared by every node of the graph; returns the exit status.
@@ -375,6 +386,7 @@ def run_node(factory: Callable[[], Node], args: list[str] | None = None,
         logger.fatal(f'refusing to start: cannot parse the ROS arguments: {one_line(exc)}')
         return 1
     node = None
+    executor = None
     try:
         try:
             node = factory()
@@ -392,6 +404,5 @@ def run_node(factory: Callable[[], Node], args: list[str] | None = None,
         logger.fatal(f'{type(exc).__name__}: {exc}')
         return 1
     finally:
-        if node is not None:
-            node.destroy_node()
+        release(executor, node)
         rclpy.try_shutdown()

@@ -35,7 +35,8 @@ import yaml
 
 from hybrid_follower.scenario import Scenario
 
-GRACE_S = 5.0  # SIGINT -> SIGKILL
+GRACE_S = 2.0  # SIGINT -> SIGKILL for the nodes (they hold nothing that needs flushing)
+RECORDER_GRACE_S = 5.0  # the recorder closes the bag: it gets longer
 POLL_S = 0.05  # supervision period
 
 
@@ -231,7 +232,7 @@ class GraphRun:
                             p.process.send_signal(signal.SIGINT)
                         except ProcessLookupError:
                             pass
-                deadline = t0 + GRACE_S
+                deadline = t0 + (RECORDER_GRACE_S if group is recorder else GRACE_S)
                 for p in group:
                     if p.process is None:
                         continue

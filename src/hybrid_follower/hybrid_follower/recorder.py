@@ -36,6 +36,7 @@ from arm_sim.ros_common import (
     TARGET_QOS,
     init_rclpy,
     make_executor,
+    release,
 )
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
@@ -191,7 +192,7 @@ def main(argv: list[str] | None = None) -> int:
     finally:
         node.close()
         print(json.dumps({'recorded': node.counts}), flush=True)
-        node.destroy_node()
+        release(executor, node)
         rclpy.try_shutdown()
     if node.failed:
         print(f'error: {node.failed}', file=sys.stderr, flush=True)
