@@ -63,7 +63,22 @@ def versions() -> dict[str, str]:
 
 
 def bench_control(repeats: int) -> dict[str, object]:
-    """One hybrid step, the leader controller, one pinocchio computeAllTerms, one plant step."""
+    """Per-step costs at one state in contact, each timed side by side with one ``computeAllTerms``.
+
+    ``control_step_us`` is the follower's complete hybrid law given X_l (model terms, J_a, J̇_a q̇,
+    W, 4.29-4.32: ``HybridController.compute``); ``control_step_with_leader_us`` adds the leader's
+    X_l, Ẋ_l, Ẍ_l from its joint state (``LeaderObserver.motion``); ``safe_step_us`` is what the
+    follower node calls per step (both, plus the safety layer's guards and saturation);
+    ``reference_*`` is the plain implementation of :mod:`hybrid_follower.reference` (every matrix
+    formed) - the "before" figure, measured in the same run.
+    """
+    from dataclasses import replace
+
+    from hybrid_follower.controllers import make_controller
+    from hybrid_follower.hybrid import COMPARISON_CONTROLLERS
+    from hybrid_follower.reference import ReferenceHybrid, ReferenceObserver
+    from hybrid_follower.safety import SafeController
+
     sc = load_scenario('circle_step')
     sim = HeadlessSimulation(sc)
     sim.run(250)  # a state in contact, moving along the circle
@@ -74,27 +89,41 @@ def bench_control(repeats: int) -> dict[str, object]:
     f_d = sc.follower.force_reference.wrench(2.5)
     model, data = sim.model.model, sim.model.new_data()
     leader = sim.observer.motion(ql, qdl, qddl)
-
-    def control_step():
-        motion = sim.observer.motion(ql, qdl, qddl)
-        sim.controller.compute(q, qd, motion, wrench, f_d, wrench_frame='sensor')
+    law, observer = sim.controller, sim.observer
+    reference_law, reference_observer = ReferenceHybrid(sim.model, sc.follower.control), ReferenceObserver(sim.model)
+    safe = SafeController(sim.model, sc.follower.control, observer, sc.robot.torque_limits, period=sc.control_period)
+    leader_state = (ql, qdl, qddl)
 
     def plant_step():
         fp.q, fp.qd = q.copy(), qd.copy()
         fp.step(fp.tau, sc.control_period)
 
-    results = {
+    results: dict[str, object] = {
         'pinocchio_all_terms_us': timeit(lambda: pin.computeAllTerms(model, data, q, qd), repeats),
-        'control_step_us': timeit(control_step, repeats),
-        'follower_law_only_us': timeit(lambda: sim.controller.compute(q, qd, leader, wrench, f_d, 'sensor'), repeats),
-        'leader_observer_us': timeit(lambda: sim.observer.motion(ql, qdl, qddl), repeats),
+        'control_step_us': timeit(lambda: law.compute(q, qd, leader, wrench, f_d, 'sensor'), repeats),
+        'leader_observer_us': timeit(lambda: observer.motion(ql, qdl, qddl), repeats),
+        'control_step_with_leader_us': timeit(
+            lambda: law.compute(q, qd, observer.motion(ql, qdl, qddl), wrench, f_d, 'sensor'), repeats),
+        'safe_step_us': timeit(lambda: safe.step(q, qd, leader_state, wrench, f_d), repeats),
+        'reference_control_step_us': timeit(
+            lambda: reference_law.compute(q, qd, leader, wrench, f_d, 'sensor'), repeats),
+        'reference_control_step_with_leader_us': timeit(
+            lambda: reference_law.compute(q, qd, reference_observer.motion(ql, qdl, qddl), wrench, f_d, 'sensor'),
+            repeats),
         'leader_controller_us': timeit(lambda: sim.leader_controller.compute(2.5, ql, qdl), repeats),
         'plant_step_us': timeit(plant_step, max(200, repeats // 5)),
         'plant_substeps': sc.plant.substeps,
     }
+    for name in COMPARISON_CONTROLLERS:
+        other = make_controller(sim.model, replace(sc.follower.control, controller=name), period=sc.control_period)
+        other.compute(q, qd, leader, wrench, f_d, 'sensor')
+        results[f'controller_{name}_us'] = timeit(lambda c=other: c.compute(q, qd, leader, wrench, f_d, 'sensor'),
+                                                   repeats)
     base = results['pinocchio_all_terms_us']['median']
-    results['control_step_ratio'] = results['control_step_us']['median'] / base
-    results['leader_controller_ratio'] = results['leader_controller_us']['median'] / base
+    for key in [k for k in results if k.endswith('_us') and k != 'pinocchio_all_terms_us']:
+        results[key[:-3] + '_ratio'] = results[key]['median'] / base
+    results['control_step_speedup'] = (results['reference_control_step_us']['median']
+                                       / results['control_step_us']['median'])
     return results
 
 
@@ -172,8 +201,12 @@ def print_table(out: dict[str, object]) -> None:
     for key, value in out.items():
         if isinstance(value, dict) and 'median' in value:
             print(f"{key:32s} {value['median']:12.2f} {value['p99']:12.2f}")
-    for key in ('control_step_ratio', 'leader_controller_ratio', 'headless_rtf', 'lockstep_rtf',
-                'lockstep_wall_s_per_follower', 'plant_substeps'):
+    print(f"{'ratio to one computeAllTerms':32s} {'':>12s}")
+    for key, value in out.items():
+        if key.endswith('_ratio'):
+            print(f'{key:32s} {value:12.2f}')
+    for key in ('control_step_speedup', 'headless_rtf', 'lockstep_rtf', 'lockstep_wall_s_per_follower',
+                'plant_substeps'):
         if key in out:
             print(f'{key:32s} {out[key]:12.2f}')
     for s in out.get('lockstep_scaling', []):

@@ -1,73 +1,29 @@
-"""The optimised control step against a straightforward reference implementation of 4.29-4.32.
+"""The optimised control step against a plain reference implementation of 4.29-4.32.
 
-The reference forms every matrix the thesis writes (W = J_a M^-1 J^T with a dense solve, B^-1 from
-numpy's inverse, J_a^-1 as the damped pseudo-inverse, the leader's X_l from a full model pass), so
-it shares none of the shortcuts of the production code (W v through ABA, scalar Euler math, the
-leader's single forward-kinematics pass). Tolerance: 1e-12 rad on joint positions and 1e-9 N on
-the contact force over 3 s of circle_step, i.e. round-off only (measured: 3e-15 rad, 1e-12 N).
+:mod:`hybrid_follower.reference` forms every matrix the thesis writes (W = J_a M^-1 J^T with a dense
+solve, B^-1 from numpy's inverse, J_a^-1 as the damped pseudo-inverse, the leader's X_l from a full
+model pass), so it shares none of the shortcuts of the production code (M^-1 through pinocchio's
+Cholesky factor, M y + C q̇ + g as one RNEA pass, one reused LLT for the damped inverse, scalar Euler
+algebra, the leader's single forward-kinematics pass). Tolerance: 1e-12 rad on joint positions and
+1e-9 N on the contact force over 3 s, i.e. round-off only (measured: <= 5e-15 rad, <= 7e-12 N on
+circle_step, const_sine, position_exact, position_wall_farther).
 """
 
 import numpy as np
-from arm_sim.euler import b_matrix, b_matrix_dot, euler_zyx
+import pytest
+from arm_sim.model import ArmModel
 from hybrid_follower.headless import TIMESERIES_COLUMNS, HeadlessSimulation
-from hybrid_follower.hybrid import HybridOutput, LeaderMotion
+from hybrid_follower.hybrid import HybridController, LeaderObserver
+from hybrid_follower.reference import ReferenceHybrid, ReferenceObserver
 from hybrid_follower.scenario import load_scenario
-from wall_sensor.sensor import sensor_to_world
 
 COL = {n: i for i, n in enumerate(TIMESERIES_COLUMNS)}
 
 
-def wrap(a):
-    return (a + np.pi) % (2 * np.pi) - np.pi
-
-
-class ReferenceObserver:
-    def __init__(self, model):
-        self.model, self.data, self.prev = model, model.new_data(), None
-
-    def motion(self, q, qd, qdd):
-        t = self.model.terms(self.data, q, qd)
-        theta = euler_zyx(t.rotation, self.prev)
-        self.prev = theta
-        b_inv = np.linalg.inv(b_matrix(theta))
-        ja = np.vstack([t.jacobian[:3], b_inv @ t.jacobian[3:]])
-        omega = t.jacobian[3:] @ qd
-        theta_dot = b_inv @ omega
-        euler_bias = b_inv @ (t.jdot_qdot[3:] - b_matrix_dot(theta, theta_dot) @ theta_dot)
-        jadqd = np.concatenate([t.jdot_qdot[:3], euler_bias])
-        return LeaderMotion(np.concatenate([t.position, theta]), ja @ qd, ja @ qdd + jadqd)
-
-
-class ReferenceHybrid:
-    def __init__(self, model, config):
-        self.model, self.data, self.config, self.prev = model, model.new_data(), config, None
-
-    def compute(self, q, qd, leader, wrench, f_d, wrench_frame='world'):
-        g, cfg = self.config.gains, self.config
-        t = self.model.terms(self.data, q, qd)
-        force = sensor_to_world(wrench, t.rotation) if wrench_frame == 'sensor' else wrench
-        theta = euler_zyx(t.rotation, self.prev)
-        self.prev = theta
-        b_inv = np.linalg.inv(b_matrix(theta))
-        ja = np.vstack([t.jacobian[:3], b_inv @ t.jacobian[3:]])  # 4.11
-        xdot = ja @ qd
-        jadqd = np.concatenate([t.jdot_qdot[:3], b_inv @ (t.jdot_qdot[3:] - b_matrix_dot(theta, xdot[3:]) @ xdot[3:])])
-        x = np.concatenate([t.position, theta])
-        x_e = leader.pose - x
-        x_e[3:] = wrap(x_e[3:])
-        w = ja @ np.linalg.solve(t.mass_matrix, t.jacobian.T)  # 4.17
-        s_f = np.diag(cfg.effective_selection_force)
-        s_p = np.eye(6) - s_f
-        alpha_p = leader.acceleration + g.K_pd * (leader.velocity - xdot) + g.K_pp * x_e  # 4.31
-        alpha_f = w @ (g.K_fp * (f_d - force)) - g.K_fd * xdot  # 4.32
-        u = s_p @ alpha_p + s_f @ alpha_f  # 4.30
-        ja_pinv = ja.T @ np.linalg.inv(ja @ ja.T + cfg.jacobian_damping * np.eye(6))
-        tau = t.coriolis + t.gravity + t.mass_matrix @ ja_pinv @ (u - jadqd) + t.jacobian.T @ force  # 4.29
-        return HybridOutput(tau, x, xdot, x_e, leader.velocity - xdot, f_d - force, u, force)
-
-
-def test_optimised_loop_equals_reference_loop():
-    sc = load_scenario('circle_step').with_duration(3.0)
+@pytest.mark.parametrize('name', ['circle_step', 'position_wall_farther'])
+def test_optimised_loop_equals_reference_loop(name):
+    """Hybrid law (force axis in contact) and pure position mode (F ignored) over 3 s."""
+    sc = load_scenario(name).with_duration(3.0)
     fast = HeadlessSimulation(sc).run()
     ref_sim = HeadlessSimulation(sc)
     ref_sim.controller = ReferenceHybrid(ref_sim.model, sc.follower.control)
@@ -76,4 +32,22 @@ def test_optimised_loop_equals_reference_loop():
     q = slice(COL['q1'], COL['q1'] + 6)
     assert np.max(np.abs(fast[:, q] - ref[:, q])) < 1e-12
     f = COL['fy']
+    assert np.max(np.abs(fast[:, f])) > 1.0  # the comparison includes contact
     assert np.max(np.abs(fast[:, f] - ref[:, f])) < 1e-9  # N; the stiff contact amplifies round-off
+
+
+def test_one_step_every_output_matches_reference_with_world_frame_wrench():
+    sc = load_scenario('circle_step')
+    model = ArmModel(sc.robot)
+    rng = np.random.default_rng(3)
+    q, qd = np.array([0.3, -1.2, 1.4, 0.2, 0.9, -0.4]), rng.normal(0, 0.5, 6)
+    ql, qdl, qddl = q + 0.02, rng.normal(0, 0.5, 6), rng.normal(0, 2.0, 6)
+    leader, leader_ref = LeaderObserver(model).motion(ql, qdl, qddl), ReferenceObserver(model).motion(ql, qdl, qddl)
+    for a, b in zip((leader.pose, leader.velocity, leader.acceleration),
+                    (leader_ref.pose, leader_ref.velocity, leader_ref.acceleration), strict=True):
+        np.testing.assert_allclose(a, b, rtol=0, atol=1e-12)
+    wrench, f_d = rng.normal(0, 5.0, 6), np.array([0.0, -10.0, 0.0, 0.0, 0.0, 0.0])
+    out = HybridController(model, sc.follower.control).compute(q, qd, leader, wrench, f_d, wrench_frame='world')
+    ref = ReferenceHybrid(model, sc.follower.control).compute(q, qd, leader, wrench, f_d, wrench_frame='world')
+    for name in ('torque', 'pose', 'velocity', 'pose_error', 'velocity_error', 'force_error', 'u', 'force'):
+        np.testing.assert_allclose(getattr(out, name), getattr(ref, name), rtol=1e-11, atol=1e-11, err_msg=name)

@@ -251,3 +251,18 @@ def test_singular_linear_solve_in_the_law_is_a_joint_hold(reference, monkeypatch
     monkeypatch.setattr(safe.controller, 'compute', singular)
     out = run_steps(safe, scenario, ts, wrenches, 3)[-1]
     assert out.flags & FLAG['non_finite'] and out.mode == MODE_SAFE and np.all(np.isfinite(out.torque))
+
+
+def test_cholesky_singularity_guard_agrees_with_the_svd():
+    """near_singular(q) (a Cholesky of J J^T - σ_s² I) is σ_min(J) < σ_s computed by an SVD."""
+    scenario = load_scenario('circle_zero_force')
+    model = ArmModel(scenario.robot)
+    safe = make(scenario, model)
+    rng = np.random.default_rng(7)
+    q_singular = np.array([2.825, -2.77, 1.2, -3.14, 3.14159, -1.886])
+    configs = [rng.uniform(-np.pi, np.pi, 6) for _ in range(200)]
+    configs += [q_singular + rng.normal(0, s, 6) for s in (1e-6, 1e-4, 1e-3, 1e-2) for _ in range(20)]
+    sigma_s = safe.params.min_singular_value
+    verdicts = [(safe.near_singular(q), safe.sigma_min(q) < sigma_s) for q in configs]
+    assert all(a == b for a, b in verdicts)
+    assert any(a for a, _ in verdicts) and not all(a for a, _ in verdicts)  # both outcomes exercised

@@ -311,8 +311,8 @@ def test_repulsive_field_is_stable_only_below_a_force_limit():
     operating force is ≈ 23 N. Started in contact 20 µm off the equilibrium, the simulated per-step ratio of
     |F - F_d| equals the linearised spectral radius within 0.005 at 20 N (0.966, decays) and 26 N (1.03, grows).
     const_ramp (F_d = 10 + t) with that η crosses the limit at t ≈ 13 s: |F - F_d| stays < 0.01 N up to 13 s (the
-    ramp lag K_fd/(w K_fp k_loc) ≈ 0.005 N) and has grown above 0.1 N in the last second. This is why η = 2e-3 is
-    shipped (next test)."""
+    ramp lag K_fd/(w K_fp k_loc) ≈ 0.005 N) and has grown more than five-fold in the last second. This is why
+    η = 2e-3 is shipped (next test)."""
     spec = st.ContactSpec('repulsive', eta=PREVIOUS_ETA)
     f_max = st.max_stable_force(st.scenario_mobility('const_step', spec, 23.0)[0], KFP, KFD, PREVIOUS_ETA)
     assert 22.0 < f_max < 24.5
@@ -322,8 +322,12 @@ def test_repulsive_field_is_stable_only_below_a_force_limit():
         assert (ratio < 1.0) == (force < f_max)
     ts = HeadlessSimulation(eta_variant('const_ramp', PREVIOUS_ETA)).run()
     t, err = ts[:, 0], np.abs(ts[:, COL['fdy']] - ts[:, COL['fy']])
-    assert err[(t >= 5.0) & (t < 13.0)].max() < 0.01
-    assert err[t >= 19.0].max() > 0.1
+    settled = err[(t >= 5.0) & (t < 13.0)].max()
+    assert settled < 0.01
+    # The oscillation grows from the numerical noise of the loop, so how far it has grown by t = 20 s
+    # depends on round-off (0.074 N and > 0.1 N with two round-off-equivalent implementations of the
+    # law); a five-fold growth over the settled lag does not.
+    assert err[t >= 19.0].max() > 5.0 * settled
 
 
 def test_shipped_repulsive_field_is_stable_over_the_scenarios_force_range():

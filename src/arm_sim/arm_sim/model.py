@@ -134,12 +134,12 @@ class ArmModel:
         model, fid = self.model, self.flange_frame_id
         pin.computeAllTerms(model, data, q, qd)
         oMf = pin.updateFramePlacement(model, data, fid)
-        jac = pin.getFrameJacobian(model, data, fid, LWA).copy()
+        jac = pin.getFrameJacobian(model, data, fid, LWA)
         mass = data.M.copy()
         mass[self._lower] = mass.T[self._lower]
-        # Classical (not spatial) flange acceleration with q̈ = 0 gives J̇ q̇.
-        pin.forwardKinematics(model, data, q, qd, self._zero)
-        acc = pin.getFrameClassicalAcceleration(model, data, fid, LWA).vector.copy()
+        # computeAllTerms' forward pass runs at q̈ = 0 (for C q̇ + g), so the classical (not spatial)
+        # flange acceleration it leaves in data.a is J̇ q̇.
+        acc = pin.getFrameClassicalAcceleration(model, data, fid, LWA).vector
         return ArmTerms(oMf.translation.copy(), oMf.rotation.copy(), jac, acc, mass, data.nle.copy(), data.g.copy())
 
     def forward_dynamics(self, data: pin.Data, q: np.ndarray, qd: np.ndarray, tau: np.ndarray) -> np.ndarray:

@@ -15,6 +15,7 @@ from arm_sim.config import ConfigError, as_int, as_mapping, check_keys, choice
 from arm_sim.contact import Wall
 from arm_sim.model import ArmModel
 from arm_sim.robot_config import N_JOINTS
+from arm_sim.validation import all_finite
 
 INTEGRATORS = ('rk4',)
 
@@ -23,8 +24,9 @@ def saturate(torque: np.ndarray, limits: np.ndarray | None) -> tuple[np.ndarray,
     """Clip to ±limits (the robot's torque_limits); report whether any joint was clipped."""
     if limits is None:
         return torque, False
-    clipped = np.clip(torque, -limits, limits)
-    return clipped, bool(np.any(clipped != torque))
+    if not (np.abs(torque) > limits).any():  # the usual case: nothing to clip, no copy
+        return torque, False
+    return np.clip(torque, -limits, limits), True
 
 
 class PlantDivergedError(ArithmeticError):
@@ -103,6 +105,6 @@ class ArmPlant:
             a4 = f(q4, v4, tau)
             q = q + (h / 6.0) * (qd + 2.0 * v2 + 2.0 * v3 + v4)
             qd = qd + (h / 6.0) * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
-        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(qd))):
+        if not all_finite(q, qd):
             raise PlantDivergedError('plant state became non-finite')
         self.q, self.qd = q, qd

@@ -8,6 +8,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+import eigenpy
 import numpy as np
 import pinocchio as pin
 
@@ -52,8 +53,7 @@ def task_state(terms: ArmTerms, qd: np.ndarray, previous_euler: np.ndarray | Non
     theta = euler_zyx(terms.rotation, previous_euler)
     b_inv = b_matrix_inverse(theta, min_cos_theta)
     jac = terms.jacobian
-    ja = jac.copy()
-    ja[3:] = b_inv @ jac[3:]  # 4.11
+    ja = np.vstack((jac[:3], np.dot(b_inv, jac[3:])))  # 4.11
     velocity = ja @ qd  # Ẋ = [ṗ; Θ̇]
     ja_dot_qdot = terms.jdot_qdot.copy()
     # d/dt(B^-1 J_ω) q̇ = B^-1 (J̇_ω q̇ - Ḃ Θ̇)
@@ -88,7 +88,9 @@ def damped_solve(matrix: np.ndarray, rhs: np.ndarray, damping: float) -> np.ndar
     if damping == 0.0:
         return np.linalg.solve(matrix, rhs)
     eye = _EYE6 if matrix.shape[0] == 6 else np.eye(matrix.shape[0])
-    return matrix.T @ np.linalg.solve(matrix @ matrix.T + damping * eye, rhs)
+    # A A^T + γ I is symmetric positive definite for γ > 0: a Cholesky solve (eigenpy's LLT, ~3x
+    # cheaper than numpy's general solve on 6x6).
+    return np.dot(matrix.T, eigenpy.LLT(np.dot(matrix, matrix.T) + damping * eye).solve(rhs))
 
 
 @dataclass(frozen=True)
@@ -135,8 +137,8 @@ def leader_task_motion(rotation: np.ndarray, position: np.ndarray, twist: np.nda
 def pose_error(reference: np.ndarray, pose: np.ndarray) -> np.ndarray:
     """X_e = X_ref - X (4.21) with the Euler-angle components wrapped to (-π, π]."""
     err = np.asarray(reference, dtype=float) - pose
-    for i in (3, 4, 5):
-        err[i] = wrap_angle(float(err[i]))
+    e3, e4, e5 = err[3:].tolist()
+    err[3:] = wrap_angle(e3), wrap_angle(e4), wrap_angle(e5)
     return err
 
 

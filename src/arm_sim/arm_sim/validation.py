@@ -54,6 +54,12 @@ class MessageError(ValueError):
         self.detail = detail
 
 
+def all_finite(*arrays: np.ndarray) -> bool:
+    """Every entry of every (small) array is finite; per-step cheap (no numpy reduction machinery)."""
+    isfinite = math.isfinite
+    return all(all(map(isfinite, a.ravel().tolist())) for a in arrays)
+
+
 def new_counts() -> dict[str, int]:
     """A zeroed per-reason counter (insertion order = :data:`DROP_REASONS`)."""
     return dict.fromkeys(DROP_REASONS, 0)

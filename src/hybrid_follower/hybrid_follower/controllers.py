@@ -212,6 +212,15 @@ class _TaskLaw:
         self._s_p = 1.0 - self._s_f
         self._euler: np.ndarray | None = None
 
+    @property
+    def previous_euler(self) -> np.ndarray | None:
+        """Θ of the last step (the reference for Euler-angle continuity); None before the first."""
+        return self._euler
+
+    @previous_euler.setter
+    def previous_euler(self, value) -> None:
+        self._euler = None if value is None else np.asarray(value, dtype=float)
+
     def reset(self) -> None:
         """Forget all internal state (integrators, compliant reference, Euler continuity)."""
         self._euler = None

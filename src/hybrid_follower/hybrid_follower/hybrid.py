@@ -15,21 +15,17 @@ measurement is ignored entirely (no J^T F feed-forward).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Any
 
+import eigenpy
 import numpy as np
+import pinocchio as pin
 from arm_sim.config import ConfigError, as_mapping, as_positive, as_vector, check_keys, choice
-from arm_sim.model import ArmModel
-from arm_sim.task_space import (
-    RigidTransform,
-    inverse_dynamics_torque,
-    leader_task_motion,
-    mobility_times,
-    pose_error,
-    task_state,
-)
-from wall_sensor.sensor import sensor_to_world
+from arm_sim.euler import EulerSingularityError
+from arm_sim.model import LWA, ArmModel
+from arm_sim.task_space import RigidTransform, leader_task_motion
 
 CONTROLLERS = ('hybrid_thesis', 'position')
 # Laws it is compared with (hybrid_follower.controllers; build any of them with make_controller()).
@@ -125,10 +121,17 @@ class HybridOutput:
     u: np.ndarray
     force: np.ndarray  # F used (world frame; the thesis's F)
     mobility: np.ndarray | None = field(default=None, repr=False)  # W if a law forms it (the thesis law only needs W v)
+    jacobian: np.ndarray | None = field(default=None, repr=False)  # J of this step if the law exposes it
 
 
 class LeaderObserver:
-    """Turns the leader's measured joint state into X_l, Ẋ_l, Ẍ_l (keeps its own Euler continuity)."""
+    """Turns the leader's measured joint state into X_l, Ẋ_l, Ẍ_l (keeps its own Euler continuity).
+
+    One forward-kinematics pass (q, q̇, q̈) of the leader's model gives the flange pose, twist and
+    classical acceleration; the Euler-rate conversion (4.5-4.6) is scalar math
+    (:func:`arm_sim.task_space.leader_task_motion` is the same computation on arrays, used when the
+    leader base is not the world frame).
+    """
 
     def __init__(self, model: ArmModel, transform: RigidTransform | None = None, min_cos_theta: float = 1e-3) -> None:
         self.model = model
@@ -138,15 +141,75 @@ class LeaderObserver:
         self._euler: np.ndarray | None = None
 
     def motion(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> LeaderMotion:
-        rotation, position, twist, accel = self.model.flange_motion(self.data, q, qd, qdd)
-        pose, vel, acc = leader_task_motion(rotation, position, twist, accel, self.transform, self._euler,
-                                            self.min_cos_theta)
-        self._euler = pose[3:]
-        return LeaderMotion(pose, vel, acc)
+        if not self.transform.is_identity:
+            rotation, position, twist, accel = self.model.flange_motion(self.data, q, qd, qdd)
+            pose, vel, acc = leader_task_motion(rotation, position, twist, accel, self.transform, self._euler,
+                                                self.min_cos_theta)
+            self._euler = pose[3:]
+            return LeaderMotion(pose, vel, acc)
+        model, data, fid = self.model.model, self.data, self.model.flange_frame_id
+        pin.forwardKinematics(model, data, q, qd, qdd)
+        (r00, _, _, x), (r10, _, _, y), (r20, r21, r22, z), _ = \
+            pin.updateFramePlacement(model, data, fid).homogeneous.tolist()
+        vx, vy, vz, w0, w1, w2 = pin.getFrameVelocity(model, data, fid, LWA).vector.tolist()
+        ax, ay, az, a0, a1, a2 = pin.getFrameClassicalAcceleration(model, data, fid, LWA).vector.tolist()
+        phi, theta, psi = _euler_zyx(r00, r10, r20, r21, r22, self._euler)
+        cf, sf, ct, st = _trig(phi, theta, self.min_cos_theta)
+        tt = st / ct
+        # Θ̇ = B^-1 ω (4.5), Θ̈ = B^-1 (ω̇ - Ḃ Θ̇)
+        dphi, dth, dpsi = cf * tt * w0 + sf * tt * w1 + w2, -sf * w0 + cf * w1, (cf * w0 + sf * w1) / ct
+        e0, e1, e2 = _minus_b_dot_times(a0, a1, a2, cf, sf, ct, st, dphi, dth, dpsi)
+        self._euler = (phi, theta, psi)
+        return LeaderMotion(np.array((x, y, z, phi, theta, psi)), np.array((vx, vy, vz, dphi, dth, dpsi)),
+                            np.array((ax, ay, az, cf * tt * e0 + sf * tt * e1 + e2, -sf * e0 + cf * e1,
+                                      (cf * e0 + sf * e1) / ct)))
+
+
+def _euler_zyx(r00: float, r10: float, r20: float, r21: float, r22: float,
+               previous) -> tuple[float, float, float]:
+    """:func:`arm_sim.euler.euler_zyx` from the five entries of R it needs (scalar math)."""
+    theta = math.atan2(-r20, math.hypot(r00, r10))
+    phi = math.atan2(r10, r00)
+    psi = math.atan2(r21, r22)
+    if previous is not None:
+        p0, _, p2 = previous
+        d = phi - p0
+        phi = p0 + d - _TWO_PI * math.ceil((d - math.pi) / _TWO_PI)
+        d = psi - p2
+        psi = p2 + d - _TWO_PI * math.ceil((d - math.pi) / _TWO_PI)
+    return phi, theta, psi
+
+
+def _trig(phi: float, theta: float, min_cos_theta: float) -> tuple[float, float, float, float]:
+    ct = math.cos(theta)
+    if abs(ct) < min_cos_theta:
+        raise EulerSingularityError(f'Euler representation singular: |cos(theta)| = {abs(ct):.2e} '
+                                    f'< {min_cos_theta:g}')
+    return math.cos(phi), math.sin(phi), ct, math.sin(theta)
+
+
+def _minus_b_dot_times(w0: float, w1: float, w2: float, cf: float, sf: float, ct: float, st: float,
+                       dphi: float, dth: float, dpsi: float) -> tuple[float, float, float]:
+    """ω̇ - Ḃ(Θ, Θ̇) Θ̇ (B of 4.6)."""
+    return (w0 + cf * dphi * dth + (sf * ct * dphi + cf * st * dth) * dpsi,
+            w1 + sf * dphi * dth - (cf * ct * dphi - sf * st * dth) * dpsi,
+            w2 + ct * dth * dpsi)
+
+
+_TWO_PI = 2.0 * math.pi
+_ZERO6 = np.zeros(6)
 
 
 class HybridController:
-    """Hybrid force/motion synchronization law of the thesis (see module docstring)."""
+    """Hybrid force/motion synchronization law of the thesis (see module docstring).
+
+    :meth:`compute` is written for speed (it runs every 10 ms on every follower): one
+    ``computeAllTerms`` pass gives M, C q̇ + g, J and J̇ q̇ (the classical flange acceleration of that
+    pass, which runs at q̈ = 0); W K_fp F_e is M^-1 through the Cholesky factor of that M; the
+    damped J_a^-1 is one LLT solve; M y + C q̇ + g is one RNEA pass; the Euler (3-vector) algebra is
+    scalar. ``test/test_optimized_equivalence.py`` checks it against a plain implementation that
+    forms every matrix of 4.17 and 4.29 (round-off agreement over a whole scenario).
+    """
 
     def __init__(self, model: ArmModel, config: HybridConfig) -> None:
         if config.controller not in CONTROLLERS:
@@ -156,31 +219,91 @@ class HybridController:
         self.model = model
         self.data = model.new_data()
         self.config = config
+        g = config.gains
         self._s_p = config.selection_position
         self._s_f = config.effective_selection_force
         self._use_force = config.controller != 'position'
-        self._euler: np.ndarray | None = None
+        self._euler: tuple[float, float, float] | None = None
+        self._k_pp, self._k_pd, self._k_fp = g.K_pp, g.K_pd, g.K_fp
+        self._k_fd_f = self._s_f * g.K_fd  # S_f K_fd
+        self._damping = config.jacobian_damping
+        self._damped_eye = config.jacobian_damping * np.eye(6)
+        self._llt = eigenpy.LLT(6)  # reused factorization of J_a J_a^T + γ I
+        self._euler_map = np.eye(6)
+        self._euler_map[3, 5] = 1.0  # B^-1 row φ̇ = [cφ tθ, sφ tθ, 1]
+        self._euler_map[4, 5] = self._euler_map[5, 5] = 0.0
+
+    @property
+    def previous_euler(self) -> tuple[float, float, float] | None:
+        """Θ of the last step (the reference for Euler-angle continuity); None before the first."""
+        return self._euler
+
+    @previous_euler.setter
+    def previous_euler(self, value) -> None:
+        self._euler = None if value is None else tuple(float(v) for v in value)
+
+    def reset(self) -> None:
+        """Forget the Euler continuity (the law has no other internal state)."""
+        self._euler = None
 
     def compute(self, q: np.ndarray, qd: np.ndarray, leader: LeaderMotion, wrench: np.ndarray,
                 force_desired: np.ndarray, wrench_frame: str = 'world') -> HybridOutput:
         """τ for the measured state. ``wrench`` is F in the world frame, or with
         ``wrench_frame='sensor'`` the wrist sensor's reading (wrench on the sensor, flange frame)."""
-        g = self.config.gains
-        terms = self.model.terms(self.data, q, qd)
-        force = sensor_to_world(wrench, terms.rotation) if wrench_frame == 'sensor' else np.asarray(wrench, dtype=float)
-        state = task_state(terms, qd, self._euler, self.config.min_cos_theta)
-        self._euler = state.pose[3:]
-        x_e = pose_error(leader.pose, state.pose)  # 4.21
-        xd_e = leader.velocity - state.velocity  # 4.23
-        alpha_p = leader.acceleration + g.K_pd * xd_e + g.K_pp * x_e  # 4.31
-        f_e = force_desired - force  # 4.22
-        if self._use_force:
-            w_f = mobility_times(self.model.model, self.data, q, terms, state.analytical_jacobian, g.K_fp * f_e)
-            alpha_f = w_f - g.K_fd * state.velocity  # 4.32: W K_fp F_e - K_fd Ẋ  (W of 4.17)
-            u = self._s_p * alpha_p + self._s_f * alpha_f  # 4.30
+        model, data, fid = self.model.model, self.data, self.model.flange_frame_id
+        pin.computeAllTerms(model, data, q, qd)
+        jac = pin.getFrameJacobian(model, data, fid, LWA)
+        (r00, r01, r02, px), (r10, r11, r12, py), (r20, r21, r22, pz), _ = \
+            pin.updateFramePlacement(model, data, fid).homogeneous.tolist()
+        b0, b1, b2, b3, b4, b5 = pin.getFrameClassicalAcceleration(model, data, fid, LWA).vector.tolist()  # J̇ q̇
+        phi, theta, psi = _euler_zyx(r00, r10, r20, r21, r22, self._euler)
+        cf, sf, ct, st = _trig(phi, theta, self.config.min_cos_theta)
+        tt = st / ct
+        t = self._euler_map  # diag(I, B^-1): J_a = diag(I, B^-1) J (4.11); constant entries set once
+        t[3, 3], t[3, 4], t[4, 3], t[4, 4], t[5, 3], t[5, 4] = cf * tt, sf * tt, -sf, cf, cf / ct, sf / ct
+        ja = np.dot(t, jac)
+        velocity = np.dot(ja, qd)  # Ẋ
+        _, _, _, dphi, dth, dpsi = velocity.tolist()
+        e0, e1, e2 = _minus_b_dot_times(b3, b4, b5, cf, sf, ct, st, dphi, dth, dpsi)
+        # J̇_a q̇ = [J̇_v q̇; B^-1 (J̇_ω q̇ - Ḃ Θ̇)]
+        ja_dot_qdot = np.array((b0, b1, b2, cf * tt * e0 + sf * tt * e1 + e2, -sf * e0 + cf * e1,
+                                (cf * e0 + sf * e1) / ct))
+        l0, l1, l2, l3, l4, l5 = leader.pose.tolist()
+        l3, l4, l5 = l3 - phi, l4 - theta, l5 - psi
+        pose = np.array((px, py, pz, phi, theta, psi))
+        x_e = np.array((l0 - px, l1 - py, l2 - pz,  # 4.21, angles wrapped to (-π, π]
+                        l3 - _TWO_PI * math.ceil((l3 - math.pi) / _TWO_PI),
+                        l4 - _TWO_PI * math.ceil((l4 - math.pi) / _TWO_PI),
+                        l5 - _TWO_PI * math.ceil((l5 - math.pi) / _TWO_PI)))
+        if wrench_frame == 'sensor':  # F = -[R f_s; R m_s]
+            f0, f1, f2, m0, m1, m2 = wrench.tolist()
+            force = np.array((-(r00 * f0 + r01 * f1 + r02 * f2), -(r10 * f0 + r11 * f1 + r12 * f2),
+                              -(r20 * f0 + r21 * f1 + r22 * f2), -(r00 * m0 + r01 * m1 + r02 * m2),
+                              -(r10 * m0 + r11 * m1 + r12 * m2), -(r20 * m0 + r21 * m1 + r22 * m2)))
+        elif wrench_frame == 'world':
+            force = np.array(wrench, dtype=float)
         else:
-            u = alpha_p
-        tau = inverse_dynamics_torque(terms, state, u, self.config.jacobian_damping)  # 4.29
+            raise ValueError(f"wrench_frame: expected 'world' or 'sensor', got {wrench_frame!r}")
+        xd_e = leader.velocity - velocity  # 4.23
+        f_e = force_desired - force  # 4.22
+        u = leader.acceleration + self._k_pd * xd_e  # α_p (4.31)
+        u += self._k_pp * x_e
+        jac_t = jac.T
         if self._use_force:
-            tau = tau + terms.jacobian.T @ force
-        return HybridOutput(tau, state.pose, state.velocity, x_e, xd_e, f_e, u, force)
+            pin.cholesky.decompose(model, data)  # M = U D U^T of computeAllTerms' M
+            u *= self._s_p  # u = S_p α_p + S_f α_f (4.30), α_f = W K_fp F_e - K_fd Ẋ (4.32)
+            u += self._s_f * np.dot(ja, pin.cholesky.solve(model, data, np.dot(jac_t, self._k_fp * f_e)))
+            u -= self._k_fd_f * velocity
+        rhs = u - ja_dot_qdot
+        if self._damping > 0.0:  # damped J_a^-1 = J_a^T (J_a J_a^T + γ I)^-1
+            normal = np.dot(ja, ja.T)
+            normal += self._damped_eye
+            self._llt.compute(normal)
+            y = np.dot(ja.T, self._llt.solve(rhs))
+        else:
+            y = np.linalg.solve(ja, rhs)
+        tau = pin.rnea(model, data, q, qd, y)  # M y + C q̇ + g  (4.29)
+        if self._use_force:
+            tau += np.dot(jac_t, force)
+        self._euler = (phi, theta, psi)
+        return HybridOutput(tau, pose, velocity, x_e, xd_e, f_e, u, force, jacobian=jac)

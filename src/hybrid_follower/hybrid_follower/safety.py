@@ -46,11 +46,12 @@ import math
 from dataclasses import dataclass, fields, replace
 from typing import Any
 
+import eigenpy
 import numpy as np
 from arm_sim.euler import EulerSingularityError
 from arm_sim.hold import DEFAULT_DAMPING, DEFAULT_STIFFNESS, joint_hold_torque
 from arm_sim.model import ArmModel
-from arm_sim.validation import DROP_REASONS
+from arm_sim.validation import DROP_REASONS, all_finite
 
 from hybrid_follower.controllers import make_controller
 from hybrid_follower.headless import saturate
@@ -199,7 +200,7 @@ class SafeController:
         self.saturated = 0
         self.faults = 0
         self.flag_steps = dict.fromkeys(FLAGS, 0)
-        self.last_sigma_min = math.inf
+        self._llt = eigenpy.LLT(6)
 
     # --- configuration ----------------------------------------------------------------------
     def set_config(self, config: HybridConfig) -> None:
@@ -217,14 +218,24 @@ class SafeController:
         return self._laws[key]
 
     def _compute(self, law: HybridController, *args, **kwargs) -> HybridOutput:
-        law._euler = self._euler  # one Euler-angle continuity for every law instance (hybrid.py has no API)
+        law.previous_euler = self._euler  # one Euler-angle continuity for every law instance
         out = law.compute(*args, **kwargs)
-        self._euler = law._euler
+        self._euler = law.previous_euler
         return out
 
     # --- helpers ----------------------------------------------------------------------------
     def sigma_min(self, q: np.ndarray) -> float:
+        """σ_min(J(q)) (diagnostics; the per-step guard uses :meth:`near_singular`)."""
         return float(np.linalg.svd(self.model.jacobian(self._data, q), compute_uv=False)[-1])
+
+    def near_singular(self, q: np.ndarray) -> bool:
+        """σ_min(J(q)) < σ_s, without an SVD: σ_min² is the smallest eigenvalue of J J^T, so the
+        guard holds exactly when J J^T - σ_s² I is not positive definite (its Cholesky fails)."""
+        jac = self.model.jacobian(self._data, q)
+        gram = np.dot(jac, jac.T)
+        gram.flat[::7] -= self.params.min_singular_value ** 2
+        self._llt.compute(gram)
+        return self._llt.info() != eigenpy.ComputationInfo.Success
 
     def joint_hold(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         p = self.params
@@ -252,7 +263,7 @@ class SafeController:
             except EulerSingularityError:
                 flags |= FLAG['euler_singularity']
             else:
-                if not all(np.all(np.isfinite(v)) for v in (leader.pose, leader.velocity, leader.acceleration)):
+                if not all_finite(leader.pose, leader.velocity, leader.acceleration):
                     flags |= FLAG['non_finite']
                     leader = None
                 elif not self._cos_ok(leader.pose[4]):
@@ -268,7 +279,7 @@ class SafeController:
 
         # 2. contact-force limit (|F| = |f| in any frame, so the sensor reading is enough)
         if wrench is not None:
-            magnitude = float(np.linalg.norm(wrench[:3]))
+            magnitude = math.hypot(*wrench[:3].tolist())
             if magnitude > p.max_contact_force:
                 self.backing_off = True
             elif magnitude < p.force_release_ratio * p.max_contact_force:
@@ -279,17 +290,15 @@ class SafeController:
             if force_mode:
                 f_d = f_d.copy()
                 f_d[:3] = 0.0
-        norm_fd = float(np.linalg.norm(f_d[:3]))
+        norm_fd = math.hypot(*f_d[:3].tolist())
         if norm_fd > p.max_contact_force:
             flags |= FLAG['force_limit']
             f_d = f_d.copy()
             f_d[:3] *= p.max_contact_force / norm_fd
 
         # 3. the law
-        sigma = self.sigma_min(q) if p.min_singular_value > 0 else math.inf
-        self.last_sigma_min = sigma
         damping = self.config.jacobian_damping
-        if sigma < p.min_singular_value:
+        if p.min_singular_value > 0 and self.near_singular(q):
             flags |= FLAG['kinematic_singularity']
             damping = max(damping, p.min_singular_value ** 2)
         wrench_ok = wrench is not None
@@ -319,7 +328,7 @@ class SafeController:
                 joint_hold = True
                 result = None
             else:
-                if not np.all(np.isfinite(result.torque)):
+                if not all_finite(result.torque):
                     flags |= FLAG['non_finite']
                     joint_hold = True
                 elif not self._cos_ok(result.pose[4]):
@@ -329,7 +338,7 @@ class SafeController:
                     joint_hold = True  # pure position mode: back off to the last configuration under the limit
         if joint_hold:
             torque = self.joint_hold(q, qd)
-            if not np.all(np.isfinite(torque)):
+            if not all_finite(torque):
                 flags |= FLAG['non_finite']
                 torque = None
         else:
