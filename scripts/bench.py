@@ -146,8 +146,19 @@ def bench_graph(duration: float, followers: int) -> dict[str, float]:
 REALTIME_SCENARIO = Path(__file__).resolve().parents[1] / 'config' / 'scenarios' / 'extra' / 'circle_step_near.yaml'
 
 
-def bench_realtime(seconds: float, followers: int) -> dict[str, object]:
-    """Realtime graph on the wall clock: period jitter, state -> command latency, missed cycles.
+def steal_seconds() -> float:
+    """CPU time the hypervisor took from this (virtual) machine so far: /proc/stat 'steal', all CPUs."""
+    try:
+        fields = Path('/proc/stat').read_text().splitlines()[0].split()
+        return int(fields[8]) / os.sysconf('SC_CLK_TCK')
+    except (OSError, IndexError, ValueError):
+        return float('nan')
+
+
+def bench_realtime(seconds: float, followers: int, rt_priority: int) -> dict[str, object]:
+    """Realtime graph on the wall clock: each node's period jitter, state -> command latency, missed
+    cycles and late commands, as the nodes measured them (``arm_sim.loop_timing``), plus the CPU time
+    the hypervisor stole from the machine during the run (stalls no node can avoid).
 
     A run that fails (e.g. a plant diverging when latency destabilises the contact) is reported as
     such with the reason, not as a crash of the benchmark.
@@ -155,12 +166,17 @@ def bench_realtime(seconds: float, followers: int) -> dict[str, object]:
     from hybrid_follower.bag_analysis import BagAnalysisError
     from hybrid_follower.graph_runner import GraphRunError, run_graph
     sc = load_scenario(REALTIME_SCENARIO).with_duration(seconds)
+    steal0 = steal_seconds()
     with tempfile.TemporaryDirectory() as tmp:
         try:
-            m = run_graph(sc, Path(tmp) / 'run', mode='realtime', plots=False, followers=followers)
+            m = run_graph(sc, Path(tmp) / 'run', mode='realtime', plots=False, followers=followers,
+                          rt_priority=rt_priority)
         except (GraphRunError, BagAnalysisError) as exc:
-            return {'followers': followers, 'failed': str(exc).splitlines()[0], 'missed_cycles': -1, 'cycles': 0}
-    return {'followers': followers, 'force_error_rms_N': m['force_error_rms_N'], **m['realtime']}
+            return {'followers': followers, 'rt_priority': rt_priority, 'failed': str(exc).splitlines()[0],
+                    'missed_cycles': -1, 'cycles': 0}
+    return {'followers': followers, 'rt_priority': rt_priority, 'seconds': seconds,
+            'steal_ms': (steal_seconds() - steal0) * 1e3, 'force_error_rms_N': m['force_error_rms_N'],
+            **m['realtime']}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -171,6 +187,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument('--followers', type=int, nargs='+', default=[1, 2, 4], help='follower counts for scaling')
     p.add_argument('--realtime-seconds', type=float, default=60.0,
                    help='length of each realtime run (default 60; --quick: 2; 0 skips realtime)')
+    p.add_argument('--rt-priority', type=int, default=50,
+                   help='SCHED_FIFO priority of the nodes in the realtime runs (default 50; 0 = normal); one more '
+                        'one-follower run at normal priority is made for comparison')
     args = p.parse_args(argv)
     repeats = 300 if args.quick else 3000
     out: dict[str, object] = {'machine': {'cpu': cpu_name(), 'cores': os.cpu_count(), **versions()}}
@@ -188,7 +207,15 @@ def main(argv: list[str] | None = None) -> int:
             out['lockstep_wall_s_per_follower'] = float(np.polyfit(ns, walls, 1)[0])
         seconds = 2.0 if args.quick else args.realtime_seconds
         if seconds > 0:
-            out['realtime'] = [bench_realtime(seconds, n) for n in ([1] if args.quick else args.followers)]
+            runs = [bench_realtime(seconds, n, args.rt_priority) for n in ([1] if args.quick else args.followers)]
+            if args.rt_priority and not args.quick:
+                runs.append(bench_realtime(seconds, 1, 0))
+            out['realtime'] = runs
+            ok = [r for r in runs if 'failed' not in r and r['rt_priority'] == args.rt_priority
+                  and r.get('latency_p50_ms') is not None]
+            if len(ok) > 1:
+                out['realtime_latency_p50_ms_per_follower'] = float(np.polyfit(
+                    [r['followers'] for r in ok], [r['latency_p50_ms'] for r in ok], 1)[0])
     print_table(out)
     if args.json:
         args.json.write_text(json.dumps(out, indent=2) + '\n')
@@ -206,19 +233,31 @@ def print_table(out: dict[str, object]) -> None:
         if key.endswith('_ratio'):
             print(f'{key:32s} {value:12.2f}')
     for key in ('control_step_speedup', 'headless_rtf', 'lockstep_rtf', 'lockstep_wall_s_per_follower',
-                'plant_substeps'):
+                'realtime_latency_p50_ms_per_follower', 'plant_substeps'):
         if key in out:
             print(f'{key:32s} {out[key]:12.2f}')
     for s in out.get('lockstep_scaling', []):
         print(f"lockstep followers={s['followers']}: rtf {s['lockstep_rtf']:.2f} (wall {s['lockstep_wall_s']:.2f} s)")
     for r in out.get('realtime', []):
+        head = f"realtime followers={r['followers']} rt_priority={r['rt_priority']}"
         if 'failed' in r:
-            print(f"realtime followers={r['followers']}: FAILED - {r['failed']}")
+            print(f"{head}: FAILED - {r['failed']}")
             continue
-        print(f"realtime followers={r['followers']}: jitter p50/p99/max {r.get('jitter_p50_ms', float('nan')):.2f}/"
-              f"{r.get('jitter_p99_ms', float('nan')):.2f}/{r.get('jitter_max_ms', float('nan')):.2f} ms, latency "
-              f"p50/p99 {r.get('latency_p50_ms', float('nan')):.2f}/{r.get('latency_p99_ms', float('nan')):.2f} ms, "
-              f"missed {r['missed_cycles']} of {r['cycles']}")
+        print(f"{head}: jitter p50/p99/max {fmt(r.get('jitter_p50_ms'))}/{fmt(r.get('jitter_p99_ms'))}/"
+              f"{fmt(r.get('jitter_max_ms'))} ms, latency p50/p99/max {fmt(r.get('latency_p50_ms'))}/"
+              f"{fmt(r.get('latency_p99_ms'))}/{fmt(r.get('latency_max_ms'))} ms, missed {r['missed_cycles']}, "
+              f"late commands {r.get('late_commands', '-')} of {r['cycles']} plant cycles, "
+              f"steal {fmt(r.get('steal_ms'))} ms")
+        for name, node in r.get('nodes', {}).items():
+            extra = (f"latency p50/p99 {fmt(node['latency_p50_ms'])}/{fmt(node['latency_p99_ms'])} ms, late "
+                     f"{node['late_commands']}" if node.get('latency_p50_ms') is not None else
+                     f"compute p50/p99 {fmt(node.get('compute_p50_ms'))}/{fmt(node.get('compute_p99_ms'))} ms")
+            print(f"    {name:24s} jitter p50/p99/max {fmt(node['jitter_p50_ms'])}/{fmt(node['jitter_p99_ms'])}/"
+                  f"{fmt(node['jitter_max_ms'])} ms, missed {node['missed_cycles']}, {extra}")
+
+
+def fmt(value) -> str:
+    return '-' if value is None else f'{value:.2f}'
 
 
 if __name__ == '__main__':

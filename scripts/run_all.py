@@ -54,7 +54,14 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
                         "sensor and controller in namespaces follower_1..N (default 1: namespace 'follower')")
     p.add_argument('--domain-id', type=int, default=None,
                    help='ROS_DOMAIN_ID for the run (default: derived from the process id, printed at start)')
-    return p.parse_args(argv)
+    p.add_argument('--rt-priority', type=int, default=0, metavar='N',
+                   help='realtime mode: run every node but the recorder under SCHED_FIFO priority N (1-99), as '
+                        "'chrt -f N' would; needs CAP_SYS_NICE, else the nodes warn and run normally (default 0: "
+                        'normal scheduling)')
+    args = p.parse_args(argv)
+    if not 0 <= args.rt_priority <= 99:
+        p.error(f'--rt-priority: expected 0..99, got {args.rt_priority}')
+    return args
 
 
 def check_writable(folder: Path, needed_bytes: int = 0) -> None:
@@ -93,7 +100,7 @@ def run_headless(scenario: Scenario, out_dir: Path, plots: bool) -> dict:
 
 
 def run_one(name: str, mode: str, duration: float | None, out_dir: Path, plots: bool, followers: int = 1,
-            domain_id: int | None = None) -> dict:
+            domain_id: int | None = None, rt_priority: int = 0) -> dict:
     scenario = load_scenario(name)
     if duration is not None:
         scenario = scenario.with_duration(duration)
@@ -112,7 +119,8 @@ def run_one(name: str, mode: str, duration: float | None, out_dir: Path, plots: 
     initial_states(ArmModel(scenario.robot), scenario)  # an unreachable X(0) fails here, before any process starts
     if followers < 1:
         raise ConfigError(f'--followers: expected an integer >= 1, got {followers}')
-    return run_graph(scenario, out_dir, mode=mode, plots=plots, followers=followers, domain_id=domain_id)
+    return run_graph(scenario, out_dir, mode=mode, plots=plots, followers=followers, domain_id=domain_id,
+                     rt_priority=rt_priority)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -128,7 +136,8 @@ def main(argv: list[str] | None = None) -> int:
         else:
             out = args.out or ROOT / 'runs' / f'{label}-{stamp}'
         try:
-            metrics = run_one(name, args.mode, args.duration, out, not args.no_plots, args.followers, args.domain_id)
+            metrics = run_one(name, args.mode, args.duration, out, not args.no_plots, args.followers, args.domain_id,
+                              args.rt_priority)
         except (ConfigError, UnreachablePoseError) as exc:
             print(f'error: {exc}', file=sys.stderr)
             failed.append(label)

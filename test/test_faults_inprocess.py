@@ -529,3 +529,33 @@ def test_sensor_and_leader_drop_bad_states_per_reason(context, reference):
         assert leader.dropped_by_reason['non_finite'] == 1 and leader.dropped_by_reason['stamp_future'] == 1
     finally:
         d.close()
+
+
+def test_realtime_plant_integrates_skipped_periods_and_publishes_its_loop_timing(context, reference):
+    """A stalled timer (simulated: the plant's clock origin moved 3 periods back) makes the next tick
+    integrate the skipped periods too, so the stamps stay on the wall-clock grid; the plant's own
+    loop_timing rows report every tick, with the stall as a long period."""
+    from rosgraph_msgs.msg import Clock
+    from std_msgs.msg import Float64MultiArray
+    plant = PlantNode(context=context, namespace='follower', parameter_overrides=[
+        SCEN, Parameter('clock_mode', value='realtime'), Parameter('command_timeout_periods', value=0)])
+    d = Driver(context, [plant], reference)
+    clock_pub = d.node.create_publisher(Clock, '/clock', 10)
+    rows = []
+    d.node.create_subscription(Float64MultiArray, '/follower/plant_loop_timing',
+                               lambda m: rows.append(np.reshape(m.data, (m.layout.dim[0].size, 4))), 10)
+    try:
+        assert d.spin(lambda: clock_pub.get_subscription_count() > 0, 10)
+        clock_pub.publish(Clock(clock=stamp_from_ns(0)))
+        assert d.spin(lambda: plant.k >= 5, 3.0)
+        k_before = plant.k
+        # as if this tick came four periods after the last one (three ticks missed)
+        plant._start_ns = time.monotonic_ns() - (k_before + 4) * plant._period_ns - plant._period_ns // 10
+        plant._on_tick()
+        assert plant.skipped_periods == 3 and plant.k == k_before + 4
+        assert d.spin(lambda: bool(rows), 3.0)  # published about once a second
+        data = np.concatenate(rows)
+        assert data[0, 0] == 0 and np.all(np.diff(data[:, 0]) >= 1)  # steps in order (the jump: 4)
+        assert np.max(np.diff(data[:, 0])) == 4
+    finally:
+        d.close()

@@ -13,6 +13,10 @@ Parameters (read-only, validated at start-up; unknown ones or a wrong type are r
     ``step_timeout_s`` (double)          fail if one step does not complete within this wall time (0 = never)
     ``start_only`` (bool)                realtime runs: publish t_0 once the graph is ready (the common
                                          start signal of the plants' wall-clock timers), then finish
+    ``expected_subscribers`` (string[])  entries 'TOPIC=N': also wait until TOPIC has at least N
+                                         subscriptions (as this node's graph view counts them), e.g.
+                                         every state and wrench reader of a realtime run, which
+                                         reads only the newest sample and would miss earlier ones
 
 Protocol (see also :mod:`arm_sim.plant_node`)
     Start-up: a wall-clock timer polls, without blind sleeps, until ``/clock`` has at least
@@ -57,6 +61,19 @@ REANNOUNCE_AFTER_S = 0.2  # repeat the current clock when no step has completed 
 START_SIGNAL_S = 0.5  # realtime: how long t_0 is repeated before the coordinator finishes
 
 
+def parse_expected_subscribers(entries: list[str]) -> dict[str, int]:
+    """``['/leader/joint_states=3', ...]`` -> {topic: count}; '' entries are ignored."""
+    out = {}
+    for entry in entries:
+        if not entry:
+            continue
+        topic, sep, count = entry.rpartition('=')
+        require(bool(sep and topic.startswith('/') and count.isdigit() and int(count) >= 1), 'expected_subscribers',
+                f"expected entries 'TOPIC=N' with an absolute topic and N >= 1, got {entry!r}")
+        out[topic] = int(count)
+    return out
+
+
 class LockstepClock(Node):
     """Publishes /clock t_k and advances when every plant's command for step k has arrived."""
 
@@ -71,7 +88,10 @@ class LockstepClock(Node):
         self.step_timeout = declare(self, 'step_timeout_s', 10.0, 'Fail if one step takes longer than this (wall)')
         self.start_only = declare(self, 'start_only', False,
                                   'Realtime: publish t_0 when ready (start signal), then finish')
+        expected = declare(self, 'expected_subscribers', [''],
+                           "Also wait until each TOPIC has N subscribers ('TOPIC=N' entries; [''] = none)")
         reject_unknown_parameters(self)
+        self.expected_subscribers = parse_expected_subscribers(expected)
         require(isinstance(self.period, float), 'period', f'expected a double, got {self.period!r}')
         try:
             period_ns(self.period)
@@ -110,6 +130,10 @@ class LockstepClock(Node):
     def missing(self) -> list[str]:
         """Start-up conditions not yet met (empty when the graph is ready)."""
         out = []
+        for topic, count in self.expected_subscribers.items():
+            n = self.count_subscribers(topic)
+            if n < count:
+                out.append(f'{topic} has {n} of {count} subscribers')
         n = self._clock_pub.get_subscription_count()
         if n < self.expected_clock_subscribers:
             out.append(f'{CLOCK_TOPIC} has {n} of {self.expected_clock_subscribers} subscribers')

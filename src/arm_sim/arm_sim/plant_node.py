@@ -31,6 +31,9 @@ Topics (relative, i.e. in the node's namespace)
                              being applied, as an accelerometer would read it), ``effort`` = the applied
                              torque, ``time_from_start`` = 0
     sub ``/clock``           rosgraph_msgs/Clock (lockstep only)
+    pub ``plant_loop_timing`` realtime only: std_msgs/Float64MultiArray, per tick the step, the time
+                             since the previous tick, the lateness behind the ideal schedule and the
+                             state -> command latency (:mod:`arm_sim.loop_timing`), about once a second
 
 Lockstep protocol (deterministic; the coordinator is :mod:`arm_sim.clock_node`)
     The plant holds its state at step k (t_k = k T, stamps are exact integer nanoseconds).
@@ -59,6 +62,9 @@ Realtime (``clock_mode: realtime``)
     the real state -> command latency, not a whole extra period. Stamps are still k T from the
     plant's start. Commands older than the latest applied one, or stamped in the future, are
     dropped and counted.
+    Missed ticks: if the timer skipped ticks (a stalled process or machine), the next tick also
+    integrates the skipped periods with the torque being applied (counted in ``skipped_periods``),
+    so stamps stay on the wall-clock grid t_k = t_start + k T; the controllers see a step jump.
     Command watchdog: if no new command has arrived for ``command_timeout_periods`` periods (the
     controller died or its inputs went stale), the plant stops holding the last torque and applies
     its own safe hold, ``arm_sim.hold.joint_hold_torque``: gravity/Coriolis compensation plus a
@@ -71,6 +77,7 @@ package depends on no controller package.
 
 from __future__ import annotations
 
+import math
 import time
 
 import numpy as np
@@ -82,6 +89,7 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from arm_sim.contact import Wall
 from arm_sim.hold import joint_hold_torque
+from arm_sim.loop_timing import PLANT_FIELDS
 from arm_sim.model import ArmModel
 from arm_sim.plant import ArmPlant
 from arm_sim.robot_config import N_JOINTS
@@ -92,6 +100,7 @@ from arm_sim.ros_common import (
     STATE_QOS,
     CountsDrops,
     DropCounter,
+    LoopTimingPublisher,
     MessageError,
     declare,
     float_array,
@@ -157,6 +166,7 @@ class PlantNode(CountsDrops, Node):
         self.k = 0  # the step whose state the plant holds
         self._drops = DropCounter(self.get_logger())
         self.held_periods = 0  # realtime: periods under the plant's own hold (command watchdog)
+        self.skipped_periods = 0  # realtime: periods integrated without a tick (the timer was stalled)
         self._hold_reference: np.ndarray | None = None
         self._published_k = -1
         self._clock_k = -1  # latest step announced on /clock
@@ -172,6 +182,11 @@ class PlantNode(CountsDrops, Node):
             COMMAND_QOS if clock_mode == 'lockstep' else latest_only(COMMAND_QOS))
         self._clock_sub = self.create_subscription(Clock, CLOCK_TOPIC, self._on_clock, CLOCK_READER_QOS)
         self._timer = None
+        self._timing = (LoopTimingPublisher(self, PLANT_FIELDS, 'plant_loop_timing')
+                        if clock_mode == 'realtime' else None)
+        self._start_ns = 0  # realtime: wake-up of the first tick = the ideal instant of step 0
+        self._period_ns = round(self.period * 1e9)
+        self._timing_row: tuple[float, float, float] | None = None  # (k, period, lateness) awaiting its latency
         self.get_logger().info(f'{arm} plant ready ({clock_mode}, T = {self.period} s, joints {self.joint_names[0]}..)')
 
     # --- lockstep -------------------------------------------------------------------------------
@@ -225,6 +240,8 @@ class PlantNode(CountsDrops, Node):
 
     # --- realtime -------------------------------------------------------------------------------
     def _on_tick(self) -> None:
+        wake_ns = time.monotonic_ns()
+        offset = None
         if self._published_k >= 0:
             held = self.plant.tau
             new = self._latest_command
@@ -243,7 +260,22 @@ class PlantNode(CountsDrops, Node):
                     self.plant.step(new, self.period - before)
             self._pending_offset = None
             self.k += 1
+            # A stall (the process or the whole machine descheduled) makes the timer skip ticks; the
+            # physics does not stop meanwhile: integrate the skipped periods with the torque now
+            # applied, so the stamps stay on the wall-clock grid (t_k = k T after the start).
+            due = (wake_ns - self._start_ns) // self._period_ns  # the grid step this tick belongs to
+            while self.k < due:
+                self.plant.step(self.plant.tau, self.period)
+                self.k += 1
+                self.skipped_periods += 1
+        else:
+            self._start_ns = wake_ns
         self._publish_state()
+        log = self._timing.log
+        if self._timing_row is not None:  # the previous state's row: its command latency is now known
+            log.add(*self._timing_row, math.nan if offset is None else offset)
+        self._timing_row = (float(self.k), log.period_since_last(wake_ns),
+                            (wake_ns - self._start_ns - self.k * self._period_ns) * 1e-9)
         if self.realtime_steps and self.k >= self.realtime_steps:
             self._timer.cancel()
             self.finished = True
@@ -251,8 +283,13 @@ class PlantNode(CountsDrops, Node):
 
     # --- output ---------------------------------------------------------------------------------
     def _publish_state(self) -> None:
+        # joint_states first: it starts the sensor -> controller chain, and the state -> command
+        # latency (realtime) is counted from here.
         p = self.plant
         stamp = step_stamp(self.k, self.period)
+        self._state_pub.publish(joint_state(stamp, self.joint_names, p.q, p.qd, p.tau))
+        self._published_k = self.k
+        self._published_at = time.monotonic()
         full = JointTrajectory()
         full.header.stamp = stamp
         full.joint_names = self.joint_names
@@ -264,9 +301,11 @@ class PlantNode(CountsDrops, Node):
         point.time_from_start = Duration()
         full.points = [point]
         self._full_pub.publish(full)
-        self._state_pub.publish(joint_state(stamp, self.joint_names, p.q, p.qd, p.tau))
-        self._published_k = self.k
-        self._published_at = time.monotonic()
+
+    def destroy_node(self) -> None:
+        if self._timing is not None:
+            self._timing.flush()
+        super().destroy_node()
 
     def _own_hold(self) -> None:
         """Command watchdog (realtime): one period under the plant's own joint hold."""

@@ -44,6 +44,7 @@ the headless loop does, never the stamp converted back to seconds.
 from __future__ import annotations
 
 import array
+import gc
 import math
 import os
 import signal
@@ -55,14 +56,17 @@ import numpy as np
 import rclpy
 from builtin_interfaces.msg import Time
 from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.duration import Duration
 from rclpy.exceptions import ParameterException
 from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
 from arm_sim import validation
+from arm_sim.loop_timing import PUBLISH_EVERY_S, RT_PRIORITY_ENV, LoopTimingLog, layout_label
 from arm_sim.robot_config import N_JOINTS
 from arm_sim.validation import DROP_REASONS, MessageError, new_counts
 
@@ -308,6 +312,75 @@ def one_line(text: object) -> str:
 
 # --- main() ------------------------------------------------------------------------------------
 
+LOOP_TIMING_TOPIC = 'loop_timing'
+
+
+class LoopTimingPublisher:
+    """Publishes a realtime node's :class:`arm_sim.loop_timing.LoopTimingLog` on ``loop_timing``.
+
+    std_msgs/Float64MultiArray, ``STATUS_QOS``, about once a second and on :meth:`flush`: dim[0] =
+    'cycle' (rows), dim[1] = the column names joined by '|' (``arm_sim.loop_timing``), data row-major.
+    """
+
+    def __init__(self, node: Node, fields: tuple[str, ...], topic: str = LOOP_TIMING_TOPIC) -> None:
+        self.log = LoopTimingLog(fields)
+        self._label = layout_label(fields)
+        self._pub = node.create_publisher(Float64MultiArray, topic, STATUS_QOS)
+        self._timer = node.create_timer(PUBLISH_EVERY_S, self.publish)
+
+    def answered(self, k: int, start_ns: int) -> None:
+        """A controller/sensor cycle: step ``k``'s callback started at ``start_ns`` and has just published."""
+        log = self.log
+        log.add(float(k), log.period_since_last(start_ns), (time.monotonic_ns() - start_ns) * 1e-9)
+
+    def publish(self) -> None:
+        rows = self.log.drain()
+        if not rows.size:
+            return
+        n, m = rows.shape
+        msg = Float64MultiArray()
+        msg.layout.dim = [MultiArrayDimension(label='cycle', size=n, stride=n * m),
+                          MultiArrayDimension(label=self._label, size=m, stride=m)]
+        msg.data = float_array(rows.ravel())
+        self._pub.publish(msg)
+
+    def flush(self, timeout_s: float = 1.0) -> None:
+        """Publish what is left and wait (bounded) until the subscribers have it (node shutdown)."""
+        self._timer.cancel()
+        self.publish()
+        self._pub.wait_for_all_acked(Duration(seconds=timeout_s))
+
+
+def tune_process(logger: Any) -> None:
+    """Once the node is built: freeze the heap for the garbage collector, optionally SCHED_FIFO.
+
+    ``gc.freeze()`` moves every object that exists now (modules, the model, rclpy) out of the
+    collector's generations: a full collection of such a process otherwise scans ~40k objects and
+    stalls it for ~10 ms, which in realtime shows up as a missed period. With ``HYBRID_RT_PRIORITY``
+    = 1..99 in the environment every thread of the process (the executor and the middleware's
+    threads) is switched to SCHED_FIFO at that priority, as ``chrt -f`` would do; without the
+    privilege it logs a warning and runs on at normal priority. Any other value refuses to start.
+    """
+    gc.collect()
+    gc.freeze()
+    value = os.environ.get(RT_PRIORITY_ENV, '').strip()
+    if not value or value == '0':
+        return
+    try:
+        priority = int(value)
+    except ValueError:
+        priority = -1
+    if not 1 <= priority <= 99:
+        raise ParameterError(f'{RT_PRIORITY_ENV}: expected an integer 0..99 (0 = normal scheduling), got {value!r}')
+    try:
+        for tid in os.listdir('/proc/self/task'):
+            os.sched_setscheduler(int(tid), os.SCHED_FIFO, os.sched_param(priority))
+    except (PermissionError, AttributeError, OSError) as exc:
+        logger.warning(f'{RT_PRIORITY_ENV}={priority}: cannot switch to SCHED_FIFO ({exc}); normal scheduling')
+        return
+    logger.info(f'SCHED_FIFO priority {priority} on every thread of the process')
+
+
 EXECUTORS = ('single', 'events')
 
 
@@ -390,6 +463,7 @@ def run_node(factory: Callable[[], Node], args: list[str] | None = None,
     try:
         try:
             node = factory()
+            tune_process(node.get_logger())
         except (ValueError, ParameterException) as exc:
             logger.fatal(f'refusing to start: {one_line(exc)}')
             return 1

@@ -12,11 +12,14 @@ realtime watchdog may repeat the last one).
 
 from __future__ import annotations
 
+import math
 from collections import defaultdict
+from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
 from arm_sim.euler import euler_zyx
+from arm_sim.loop_timing import PLANT_FIELDS, fields_from_label, summarize
 from arm_sim.model import ArmModel
 from rosbags.rosbag2 import Reader
 from rosbags.typesys import Stores, get_typestore
@@ -203,14 +206,72 @@ def loop_wall_time(bag: Path) -> float | None:
     return (last - first) * 1e-9
 
 
-def realtime_timing(bag: Path, namespaces: list[str], period: float) -> dict[str, float | int]:
-    """Loop timing of a realtime run, from the recorder's receive times.
+def loop_timing_rows(bag: Path) -> dict[str, tuple[tuple[str, ...], np.ndarray]]:
+    """Topic -> (columns, rows) of every ``*_loop_timing`` topic in the bag (:mod:`arm_sim.loop_timing`)."""
+    store = get_typestore(Stores.ROS2_JAZZY)
+    chunks: dict[str, list[np.ndarray]] = defaultdict(list)
+    fields: dict[str, tuple[str, ...]] = {}
+    with Reader(bag) as reader:
+        conns = [c for c in reader.connections if c.topic.endswith('_loop_timing')]
+        for conn, _, raw in (reader.messages(connections=conns) if conns else ()):
+            msg = store.deserialize_cdr(raw, conn.msgtype)
+            dims = msg.layout.dim
+            if len(dims) != 2:
+                raise BagAnalysisError(f'{conn.topic}: expected a 2-D layout, got {len(dims)} dimensions')
+            fields[conn.topic] = fields_from_label(dims[1].label)
+            chunks[conn.topic].append(np.asarray(msg.data, dtype=float).reshape(dims[0].size, dims[1].size))
+    return {t: (fields[t], np.concatenate(chunks[t])) for t in chunks}
+
+
+def realtime_timing(bag: Path, namespaces: list[str], period: float) -> dict[str, object]:
+    """Loop timing of a realtime run.
+
+    From the nodes' own ``*_loop_timing`` topics when recorded (each node times its loop on its own
+    monotonic clock, see :mod:`arm_sim.loop_timing`): per node (``nodes``: '/follower/plant', ...)
+    the period jitter |Δt - T| (p50, p99, max), missed cycles (Δt > 1.5 T), and for plants the
+    state -> command latency (p50, p99, max) and late commands (none arrived before the next tick).
+    The top-level figures are the worst node's jitter, the plants' pooled latency and the totals.
+    Bags without them (older runs) fall back to :func:`recorder_timing` (``source: 'recorder'``).
+    """
+    rows = loop_timing_rows(bag)
+    if not rows:
+        return {'source': 'recorder', **recorder_timing(bag, namespaces, period)}
+    nodes: dict[str, dict[str, float | int]] = {}
+    latencies = []
+    for topic in sorted(rows):
+        fields, data = rows[topic]
+        name = topic[:-len('_loop_timing')]
+        nodes[name] = {k: (None if isinstance(v, float) and math.isnan(v) else v)  # JSON-friendly
+                       for k, v in asdict(summarize(data, fields, period)).items()}
+        if fields == PLANT_FIELDS:
+            lat = data[1:, fields.index('command_latency_s')]
+            latencies.append(lat[np.isfinite(lat)])
+    latency_ms = np.concatenate(latencies) * 1e3 if latencies else np.empty(0)
+    plants = [v for k, v in nodes.items() if k.endswith('/plant')]
+    out: dict[str, object] = {
+        'source': 'nodes',
+        **{key: max((v[key] for v in nodes.values() if v[key] is not None), default=None)
+           for key in ('jitter_p50_ms', 'jitter_p99_ms', 'jitter_max_ms')},
+        'missed_cycles': sum(v['missed_cycles'] for v in nodes.values()),
+        'late_commands': sum(v['late_commands'] for v in plants),
+        'cycles': sum(v['cycles'] for v in plants),
+        'nodes': nodes,
+    }
+    if latency_ms.size:
+        out.update(latency_p50_ms=float(np.percentile(latency_ms, 50)),
+                   latency_p99_ms=float(np.percentile(latency_ms, 99)), latency_max_ms=float(latency_ms.max()))
+    return out
+
+
+def recorder_timing(bag: Path, namespaces: list[str], period: float) -> dict[str, float | int]:
+    """Loop timing of a realtime run, from the recorder's receive times (bags without loop timing).
 
     * period jitter: |Δt - T| between consecutive ``joint_states`` of each plant (p50, p99, max);
     * state -> command latency: receive time of ``joint_command`` stamped t_k minus that of
       ``joint_states`` stamped t_k (controller + two middleware hops; p50, p99);
     * missed cycles: gaps between consecutive states longer than 1.5 T.
-    Both ends of every difference are measured by the same clock in the same process.
+    Both ends of every difference are measured by the same clock in the same process, but that
+    process (the recorder) adds its own scheduling delays.
     """
     store = get_typestore(Stores.ROS2_JAZZY)
     received: dict[str, dict[int, int]] = defaultdict(dict)

@@ -47,6 +47,10 @@ Topics (absolute, from the namespace parameters)
     pub ``/<follower>/joint_command``   sensor_msgs/JointState: ``effort`` = τ (clipped to the robot's torque
                                         limits; never NaN), ``header.stamp`` = t_k of the follower state it
                                         answers, ``name`` = the follower's joint names in order
+    pub ``/<follower>/controller_loop_timing``  realtime only: std_msgs/Float64MultiArray, per command its
+                                        step, the time since the previous command's computation started
+                                        and the computation time (inputs to publication), about once a
+                                        second (:mod:`arm_sim.loop_timing`)
     pub ``/<follower>/status``          std_msgs/Float64MultiArray, one per computed step (plus one per
                                         ``state_stale`` watchdog period in realtime), layout
                                         :data:`STATUS_LAYOUT` (54 values):
@@ -106,6 +110,7 @@ import time
 from dataclasses import replace
 
 import numpy as np
+from arm_sim.loop_timing import CONTROLLER_FIELDS
 from arm_sim.model import ArmModel
 from arm_sim.robot_config import N_JOINTS
 from arm_sim.ros_common import (
@@ -116,6 +121,7 @@ from arm_sim.ros_common import (
     TARGET_QOS,
     CountsDrops,
     DropCounter,
+    LoopTimingPublisher,
     MessageError,
     ParameterError,
     declare,
@@ -292,6 +298,8 @@ class FollowerNode(CountsDrops, Node):
             self._subs.append(self.create_subscription(
                 JointTrajectory, f'{lns}/joint_state_full', self._on_leader_full, state_qos))
         self._status_pub = self.create_publisher(Float64MultiArray, f'{fns}/status', STATUS_QOS)
+        self._timing = (LoopTimingPublisher(self, CONTROLLER_FIELDS, f'{fns}/controller_loop_timing')
+                        if self.realtime else None)
         self._watchdog = None
         if self.realtime:  # lockstep is event-driven by stamps: no wall-clock timer may touch it
             self._watchdog = self.create_timer(self.safety.state_stale_periods * self.period, self._on_watchdog)
@@ -553,6 +561,7 @@ class FollowerNode(CountsDrops, Node):
                 self._drops('unsynchronised', f'input for step {j} abandoned (step {k_new} is newer)')
 
     def _compute(self, k: int, kl: int | None, wrench: np.ndarray | None) -> None:
+        start_ns = time.monotonic_ns()
         q, qd = self._follower[k]
         leader_state = None
         if kl is not None:
@@ -568,6 +577,8 @@ class FollowerNode(CountsDrops, Node):
         out = self.safe.step(q, qd, leader_state, wrench, f_d, override=self.force_override is not None)
         if out.torque is not None:
             self._command_pub.publish(joint_state(step_stamp(k, self.period), self.follower_names, effort=out.torque))
+            if self._timing is not None:
+                self._timing.answered(k, start_ns)
         else:
             self.get_logger().error(f'step {k}: no finite command ({flag_names(out.flags)}); none published',
                                     throttle_duration_sec=1.0)
@@ -634,6 +645,12 @@ class FollowerNode(CountsDrops, Node):
                                               stride=len(STATUS_LAYOUT))]
         msg.data = float_array(status)
         return msg
+
+
+    def destroy_node(self) -> None:
+        if self._timing is not None:
+            self._timing.flush()
+        super().destroy_node()
 
 
 def main(args: list[str] | None = None) -> int:

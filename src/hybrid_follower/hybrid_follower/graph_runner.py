@@ -32,6 +32,7 @@ from pathlib import Path
 from typing import Any
 
 import yaml
+from arm_sim.loop_timing import RT_PRIORITY_ENV
 
 from hybrid_follower.scenario import Scenario
 
@@ -121,6 +122,15 @@ def follower_namespaces(count: int) -> list[str]:
     return ['follower'] if count == 1 else [f'follower_{i + 1}' for i in range(count)]
 
 
+def expected_subscribers(followers: list[str], leader: str = 'leader') -> list[str]:
+    """'TOPIC=N' for every state, wrench and command topic: its readers in the graph (plus the recorder)."""
+    n = len(followers)
+    out = [f'/{leader}/joint_states={n + 2}', f'/{leader}/joint_state_full={n + 1}', f'/{leader}/joint_command=3']
+    for ns in followers:
+        out += [f'/{ns}/joint_states=3', f'/{ns}/wrench=2', f'/{ns}/joint_command=3']
+    return out
+
+
 def graph_processes(scenario_file: Path, scenario: Scenario, out_dir: Path, mode: str, followers: list[str],
                     info: dict[str, Any]) -> list[NodeProcess]:
     logs = out_dir / 'logs'
@@ -128,7 +138,8 @@ def graph_processes(scenario_file: Path, scenario: Scenario, out_dir: Path, mode
     sf = str(scenario_file)
     plants = ['leader', *followers]
     procs = [NodeProcess('recorder', [sys.executable, '-m', 'hybrid_follower.recorder', str(out_dir / 'bag'),
-                                      '--followers', *followers, '--info', json.dumps(info)],
+                                      '--followers', *followers, '--info', json.dumps(info),
+                                      *(['--loop-timing'] if mode == 'realtime' else [])],
                          logs / 'recorder.log')]
     rt_steps = scenario.steps if mode == 'realtime' else 0
     procs.append(NodeProcess('leader_plant', _ros('arm_sim.plant_node', 'leader',
@@ -154,7 +165,8 @@ def graph_processes(scenario_file: Path, scenario: Scenario, out_dir: Path, mode
     # common start signal t_0 once everything is matched.
     procs.append(NodeProcess('lockstep_clock', _ros('arm_sim.clock_node', None, {
         'period': scenario.control_period, 'steps': scenario.steps, 'plants': plants,
-        'expected_clock_subscribers': len(plants) + 1, 'start_only': mode == 'realtime'}),
+        'expected_clock_subscribers': len(plants) + 1, 'start_only': mode == 'realtime',
+        'expected_subscribers': expected_subscribers(followers)}),
         logs / 'lockstep_clock.log'))
     return procs
 
@@ -264,8 +276,12 @@ class GraphRun:
 
 
 def run_graph(scenario: Scenario, out_dir: Path, mode: str = 'lockstep', plots: bool = True, followers: int = 1,
-              domain_id: int | None = None, timeout: float | None = None) -> dict[str, Any]:
-    """Run ``scenario`` through the node graph, record the bag, analyse it; returns the metrics."""
+              domain_id: int | None = None, timeout: float | None = None, rt_priority: int = 0) -> dict[str, Any]:
+    """Run ``scenario`` through the node graph, record the bag, analyse it; returns the metrics.
+
+    ``rt_priority`` (realtime mode): SCHED_FIFO priority of every node but the recorder
+    (``HYBRID_RT_PRIORITY``, see :func:`arm_sim.ros_common.tune_process`); 0 = normal scheduling.
+    """
     from hybrid_follower.analysis import compute_metrics, write_run_outputs
     from hybrid_follower.bag_analysis import loop_wall_time, realtime_timing, status_summary, timeseries_from_bag
 
@@ -274,6 +290,7 @@ def run_graph(scenario: Scenario, out_dir: Path, mode: str = 'lockstep', plots: 
     scenario_file.write_text(yaml.safe_dump(scenario.source, sort_keys=False))
     namespaces = follower_namespaces(followers)
     env = isolated_env(domain_id)
+    env[RT_PRIORITY_ENV] = str(rt_priority if mode == 'realtime' else 0)
     print(f'ROS_DOMAIN_ID={env["ROS_DOMAIN_ID"]} ROS_AUTOMATIC_DISCOVERY_RANGE={env["ROS_AUTOMATIC_DISCOVERY_RANGE"]}'
           f' (echo topics from another shell with the same two variables)', flush=True)
     info = {'scenario': scenario.name, 'mode': mode, 'followers': namespaces, 'domain_id': int(env['ROS_DOMAIN_ID'])}

@@ -48,8 +48,15 @@ FLUSH_PERIOD_S = 0.2  # close the MCAP chunk and flush to the OS this often (bou
 EXIT_WRITE_ERROR = 2
 
 
-def graph_topics(followers: list[str], leader: str = 'leader') -> dict[str, tuple[str, QoSProfile]]:
-    """Topic -> (ROS type, QoS) of the whole graph for one leader and the given follower namespaces."""
+LOOP_TIMING_TOPICS = {'plant': ('plant_loop_timing', 'controller_loop_timing'),
+                      'follower': ('plant_loop_timing', 'sensor_loop_timing', 'controller_loop_timing')}
+"""Realtime nodes' loop-timing topics (``arm_sim.loop_timing``) per arm kind, relative to its namespace."""
+
+
+def graph_topics(followers: list[str], leader: str = 'leader',
+                 loop_timing: bool = False) -> dict[str, tuple[str, QoSProfile]]:
+    """Topic -> (ROS type, QoS) of the whole graph for one leader and the given follower namespaces
+    (with ``loop_timing``, the realtime nodes' loop-timing topics too)."""
     topics: dict[str, tuple[str, QoSProfile]] = {
         f'/{leader}/joint_states': ('sensor_msgs/msg/JointState', STATE_QOS),
         f'/{leader}/joint_state_full': ('trajectory_msgs/msg/JointTrajectory', STATE_QOS),
@@ -64,6 +71,10 @@ def graph_topics(followers: list[str], leader: str = 'leader') -> dict[str, tupl
             f'/{ns}/status': ('std_msgs/msg/Float64MultiArray', STATUS_QOS),
             f'/{ns}/target_wrench': ('geometry_msgs/msg/WrenchStamped', TARGET_QOS),
         })
+    if loop_timing:
+        for ns, kind in [(leader, 'plant'), *((f, 'follower') for f in followers)]:
+            for name in LOOP_TIMING_TOPICS[kind]:
+                topics[f'/{ns}/{name}'] = ('std_msgs/msg/Float64MultiArray', STATUS_QOS)
     return topics
 
 
@@ -173,10 +184,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument('--followers', nargs='+', default=['follower'])
     p.add_argument('--leader', default='leader')
     p.add_argument('--info', default='{}', help='JSON written to run_info.json beside the bag')
+    p.add_argument('--loop-timing', action='store_true', help="also record the realtime nodes' loop timing")
     args, ros_args = p.parse_known_args(argv)
     stop = init_rclpy(ros_args)
-    topics = graph_topics(args.followers, args.leader)
-    optional = {t for t in topics if t.endswith('/target_wrench')}  # status is waited for: it is in the loop's record
+    topics = graph_topics(args.followers, args.leader, args.loop_timing)
+    # status is waited for (it is in the loop's record); operator input and diagnostics are not
+    optional = {t for t in topics if t.endswith(('/target_wrench', '_loop_timing'))}
     node = BagRecorder(args.bag, topics, optional)
     info = json.loads(args.info)
     info['software_version'] = SOFTWARE_VERSION

@@ -13,6 +13,9 @@ Topics (relative, i.e. in the leader's namespace)
     pub ``joint_command``  sensor_msgs/JointState: ``effort`` = τ_l [N m] for the state t_k, clipped to
                            the robot's torque limits (as the headless loop does), ``header.stamp`` = t_k,
                            ``name`` = the arm's joint names, in order
+    pub ``controller_loop_timing``  realtime only: std_msgs/Float64MultiArray, per answered state its step, the
+                           time since the previous one and the callback's compute time
+                           (:mod:`arm_sim.loop_timing`), about once a second
 
 The controller tracks X_d(t_k) with t_k = k T taken from the state's stamp (k exact, see
 :mod:`arm_sim.ros_common`). Every state is answered once, in stamp order; a state that is not newer
@@ -29,6 +32,7 @@ from __future__ import annotations
 import time
 
 import numpy as np
+from arm_sim.loop_timing import CONTROLLER_FIELDS
 from arm_sim.model import ArmModel
 from arm_sim.plant import saturate
 from arm_sim.ros_common import (
@@ -36,6 +40,7 @@ from arm_sim.ros_common import (
     STATE_QOS,
     CountsDrops,
     DropCounter,
+    LoopTimingPublisher,
     MessageError,
     declare_graph_node,
     joint_state,
@@ -75,10 +80,13 @@ class LeaderNode(CountsDrops, Node):
         self.last_k = -1
         self._sub = self.create_subscription(JointState, 'joint_states', self._on_state,
                                              STATE_QOS if clock_mode == 'lockstep' else latest_only(STATE_QOS))
+        self._timing = (LoopTimingPublisher(self, CONTROLLER_FIELDS, 'controller_loop_timing')
+                        if clock_mode == 'realtime' else None)
         self._pub = self.create_publisher(JointState, 'joint_command', COMMAND_QOS)  # last: see clock_node start-up
         self.get_logger().info(f'leader controller ready ({type(scenario.trajectory).__name__} reference)')
 
     def _on_state(self, msg: JointState) -> None:
+        start_ns = time.monotonic_ns()
         try:
             k = step_of(stamp_to_ns(msg.header.stamp), self._period_ns, 'joint_states', last=self.last_k,
                         reference=self._reference.current(time.monotonic_ns()), max_lead=MAX_LEAD_PERIODS)
@@ -94,6 +102,13 @@ class LeaderNode(CountsDrops, Node):
             self._drops('non_finite', f'step {k}: the tracking law gave a non-finite torque; no command')
             return
         self._pub.publish(joint_state(msg.header.stamp, self.joint_names, effort=tau))
+        if self._timing is not None:
+            self._timing.answered(k, start_ns)
+
+    def destroy_node(self) -> None:
+        if self._timing is not None:
+            self._timing.flush()
+        super().destroy_node()
 
 
 def main(args: list[str] | None = None) -> int:

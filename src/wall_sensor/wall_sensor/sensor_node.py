@@ -15,6 +15,9 @@ Topics (relative, i.e. in the follower's namespace)
                           ``sensor.frame_id``, the flange frame), as a real wrist sensor reports it;
                           ``header.stamp`` = the stamp of the joint state it measured, so the
                           controller can pair the two exactly
+    pub ``sensor_loop_timing``  realtime only: std_msgs/Float64MultiArray, per measured state its
+                          step, the time since the previous one and the callback's compute time
+                          (:mod:`arm_sim.loop_timing`), about once a second
 
 One state in, one wrench out, in stamp order: a state whose stamp is not newer than the last one
 measured, too far ahead (``stamp_future``, more than 10 periods past the newest accepted step), or
@@ -32,12 +35,14 @@ from __future__ import annotations
 import time
 
 from arm_sim.contact import Wall
+from arm_sim.loop_timing import CONTROLLER_FIELDS
 from arm_sim.model import ArmModel
 from arm_sim.ros_common import (
     SENSOR_QOS,
     STATE_QOS,
     CountsDrops,
     DropCounter,
+    LoopTimingPublisher,
     MessageError,
     declare_graph_node,
     joint_state_vectors,
@@ -76,11 +81,14 @@ class WallSensorNode(CountsDrops, Node):
         self._drops = DropCounter(self.get_logger())
         self.last_k = -1
         self._pub = self.create_publisher(WrenchStamped, 'wrench', SENSOR_QOS)
+        self._timing = (LoopTimingPublisher(self, CONTROLLER_FIELDS, 'sensor_loop_timing')
+                        if clock_mode == 'realtime' else None)
         self._sub = self.create_subscription(JointState, 'joint_states', self._on_state,
                                              STATE_QOS if clock_mode == 'lockstep' else latest_only(STATE_QOS))
         self.get_logger().info(f'wrist sensor ready (frame {self.frame_id!r})')
 
     def _on_state(self, msg: JointState) -> None:
+        start_ns = time.monotonic_ns()
         try:
             k = step_of(stamp_to_ns(msg.header.stamp), self._period_ns, 'joint_states', last=self.last_k,
                         reference=self._reference.current(time.monotonic_ns()), max_lead=MAX_LEAD_PERIODS)
@@ -95,6 +103,13 @@ class WallSensorNode(CountsDrops, Node):
         out.header.frame_id = self.frame_id
         set_wrench(out.wrench, self.sensor.measure(q, qd))
         self._pub.publish(out)
+        if self._timing is not None:
+            self._timing.answered(k, start_ns)
+
+    def destroy_node(self) -> None:
+        if self._timing is not None:
+            self._timing.flush()
+        super().destroy_node()
 
 
 def main(args: list[str] | None = None) -> int:

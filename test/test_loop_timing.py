@@ -1,0 +1,72 @@
+"""arm_sim.loop_timing (pure) and the process tuning that realtime nodes apply."""
+
+import math
+import os
+
+import numpy as np
+import pytest
+from arm_sim.loop_timing import (
+    CONTROLLER_FIELDS,
+    PLANT_FIELDS,
+    LoopTimingLog,
+    fields_from_label,
+    layout_label,
+    summarize,
+)
+
+T = 0.01
+
+
+def plant_rows(periods, latencies):
+    wake = np.concatenate([[0.0], np.cumsum(periods)])
+    log = LoopTimingLog(PLANT_FIELDS)
+    for k, (w, lat) in enumerate(zip(wake, latencies, strict=True)):
+        log.add(float(k), log.period_since_last(int(round(w * 1e9))), w - k * T, lat)
+    return log.drain()
+
+
+def test_summary_of_a_known_schedule():
+    periods = [T] * 50 + [3 * T] + [T] * 49  # one stall of two periods
+    latencies = [0.001] * 101
+    latencies[10] = latencies[20] = math.nan  # two commands that came too late
+    s = summarize(plant_rows(periods, latencies), PLANT_FIELDS, T)
+    assert s.cycles == 101 and s.missed_cycles == 1 and s.late_commands == 2
+    assert s.jitter_p50_ms == pytest.approx(0.0, abs=1e-6)
+    assert s.jitter_max_ms == pytest.approx(20.0, abs=1e-6)
+    assert s.latency_p50_ms == pytest.approx(1.0) and s.latency_max_ms == pytest.approx(1.0)
+
+
+def test_rows_may_arrive_out_of_order_and_the_drain_empties_the_log():
+    rows = plant_rows([T] * 9, [0.002] * 10)
+    s1 = summarize(rows, PLANT_FIELDS, T)
+    s2 = summarize(rows[::-1].copy(), PLANT_FIELDS, T)
+    assert s1 == s2
+    log = LoopTimingLog(CONTROLLER_FIELDS)
+    log.add(0.0, math.nan, 1e-4)
+    assert log.drain().shape == (1, 3) and log.drain().shape == (0, 3)
+
+
+def test_layout_labels_round_trip_and_unknown_layouts_are_refused():
+    for fields in (PLANT_FIELDS, CONTROLLER_FIELDS):
+        assert fields_from_label(layout_label(fields)) == fields
+    with pytest.raises(ValueError, match='unknown column layout'):
+        fields_from_label('k|bogus')
+    with pytest.raises(ValueError, match='expected 3 values'):
+        LoopTimingLog(CONTROLLER_FIELDS).add(1.0, 2.0)
+
+
+@pytest.mark.parametrize('value', ['-1', '100', 'fifo', '1.5'])
+def test_bad_rt_priority_refuses_to_start(monkeypatch, value):
+    import rclpy.logging
+    from arm_sim.ros_common import RT_PRIORITY_ENV, ParameterError, tune_process
+    monkeypatch.setenv(RT_PRIORITY_ENV, value)
+    with pytest.raises(ParameterError, match=RT_PRIORITY_ENV):
+        tune_process(rclpy.logging.get_logger('test'))
+
+
+def test_rt_priority_zero_keeps_normal_scheduling(monkeypatch):
+    import rclpy.logging
+    from arm_sim.ros_common import RT_PRIORITY_ENV, tune_process
+    monkeypatch.setenv(RT_PRIORITY_ENV, '0')
+    tune_process(rclpy.logging.get_logger('test'))
+    assert os.sched_getscheduler(0) == os.SCHED_OTHER
