@@ -30,8 +30,12 @@ the graph must reproduce the headless loop bit for bit, so the data path may not
     volatile (``CLOCK_READER_QOS``) so that any clock source matches them; a plant that missed a
     clock sample gets it again from the coordinator's re-announcement (it repeats the current
     step's clock when nothing has moved for 0.2 s; a repeated stamp is idempotent).
-``STATUS_QOS``, ``TARGET_QOS``
-    reliable, keep-last 10, volatile: diagnostics and operator input, compatible with any peer.
+``STATUS_QOS``
+    reliable, volatile (compatible with any peer), writer history ``HISTORY_DEPTH``: the status is
+    part of a run's record (the bag analysis reads F_d from it), and with depth 10 a recorder that
+    lagged on a busy machine lost some (seen: 194 of 200 steps).
+``TARGET_QOS``
+    reliable, keep-last 10, volatile: operator input, compatible with any peer.
 
 Time
 ----
@@ -95,9 +99,9 @@ CLOCK_READER_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliabi
                               durability=DurabilityPolicy.VOLATILE)
 """How the plants read /clock: volatile, so any clock source matches (``ros2 bag play --clock``)."""
 
-STATUS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
+STATUS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=HISTORY_DEPTH, reliability=ReliabilityPolicy.RELIABLE,
                         durability=DurabilityPolicy.VOLATILE)
-"""Health and analysis topics (``/follower/status``)."""
+"""Health and analysis topics (``/follower/status``, ``*_loop_timing``)."""
 
 TARGET_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
                         durability=DurabilityPolicy.VOLATILE)
