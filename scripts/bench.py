@@ -14,6 +14,8 @@ import argparse
 import json
 import os
 import platform
+import signal
+import subprocess
 import sys
 import tempfile
 import time
@@ -155,28 +157,52 @@ def steal_seconds() -> float:
         return float('nan')
 
 
+def missed_during_stalls(rows: dict, stalls: list[list[float]], period: float) -> int:
+    """Missed cycles (period > 1.5 T) whose gap overlaps a machine stall the probe saw too."""
+    from arm_sim.loop_timing import MISSED_FACTOR
+    count = 0
+    for fields, data in rows.values():
+        wake, gap = data[:, fields.index('wake_s')], data[:, fields.index('period_s')]
+        for end, length in zip(wake[gap > MISSED_FACTOR * period], gap[gap > MISSED_FACTOR * period], strict=True):
+            begin = end - length
+            count += any(s0 < end and s0 + sl > begin for s0, sl in stalls)
+    return count
+
+
 def bench_realtime(seconds: float, followers: int, rt_priority: int) -> dict[str, object]:
     """Realtime graph on the wall clock: each node's period jitter, state -> command latency, missed
-    cycles and late commands, as the nodes measured them (``arm_sim.loop_timing``), plus the CPU time
-    the hypervisor stole from the machine during the run (stalls no node can avoid).
+    cycles and late commands, as the nodes measured them (``arm_sim.loop_timing``).
 
-    A run that fails (e.g. a plant diverging when latency destabilises the contact) is reported as
-    such with the reason, not as a crash of the benchmark.
+    Side by side, ``scripts/stall_probe.py`` (a bare 1 kHz sleep loop at the nodes' priority) records
+    machine-wide stalls; ``missed_in_machine_stalls`` counts the missed cycles that fall into one
+    (nothing in the graph could have avoided them), and ``steal_ms`` is the CPU time the hypervisor
+    took during the run. A run that fails (e.g. a plant diverging when latency destabilises the
+    contact) is reported as such with the reason, not as a crash of the benchmark.
     """
-    from hybrid_follower.bag_analysis import BagAnalysisError
+    from hybrid_follower.bag_analysis import BagAnalysisError, loop_timing_rows
     from hybrid_follower.graph_runner import GraphRunError, run_graph
     sc = load_scenario(REALTIME_SCENARIO).with_duration(seconds)
     steal0 = steal_seconds()
     with tempfile.TemporaryDirectory() as tmp:
+        probe_file = Path(tmp) / 'probe.json'
+        probe = subprocess.Popen([sys.executable, str(Path(__file__).with_name('stall_probe.py')),
+                                  str(seconds + 120.0), str(probe_file), '--rt-priority', str(rt_priority)])
         try:
             m = run_graph(sc, Path(tmp) / 'run', mode='realtime', plots=False, followers=followers,
                           rt_priority=rt_priority)
+            rows = loop_timing_rows(Path(tmp) / 'run' / 'bag')
         except (GraphRunError, BagAnalysisError) as exc:
             return {'followers': followers, 'rt_priority': rt_priority, 'failed': str(exc).splitlines()[0],
                     'missed_cycles': -1, 'cycles': 0}
+        finally:
+            probe.send_signal(signal.SIGINT)
+            probe.wait(timeout=10)
+        stalls = json.loads(probe_file.read_text())['stalls'] if probe_file.exists() else []
+    rt = m['realtime']
     return {'followers': followers, 'rt_priority': rt_priority, 'seconds': seconds,
             'steal_ms': (steal_seconds() - steal0) * 1e3, 'force_error_rms_N': m['force_error_rms_N'],
-            **m['realtime']}
+            'machine_stalls': len(stalls), 'machine_stall_max_ms': max((x[1] for x in stalls), default=0.0) * 1e3,
+            'missed_in_machine_stalls': missed_during_stalls(rows, stalls, sc.control_period), **rt}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -246,8 +272,9 @@ def print_table(out: dict[str, object]) -> None:
         print(f"{head}: jitter p50/p99/max {fmt(r.get('jitter_p50_ms'))}/{fmt(r.get('jitter_p99_ms'))}/"
               f"{fmt(r.get('jitter_max_ms'))} ms, latency p50/p99/max {fmt(r.get('latency_p50_ms'))}/"
               f"{fmt(r.get('latency_p99_ms'))}/{fmt(r.get('latency_max_ms'))} ms, missed {r['missed_cycles']}, "
-              f"late commands {r.get('late_commands', '-')} of {r['cycles']} plant cycles, "
-              f"steal {fmt(r.get('steal_ms'))} ms")
+              f"late commands {r.get('late_commands', '-')} of {r['cycles']} plant cycles; machine stalls "
+              f"{r.get('machine_stalls', '-')} (max {fmt(r.get('machine_stall_max_ms'))} ms) holding "
+              f"{r.get('missed_in_machine_stalls', '-')} of the missed cycles, steal {fmt(r.get('steal_ms'))} ms")
         for name, node in r.get('nodes', {}).items():
             extra = (f"latency p50/p99 {fmt(node['latency_p50_ms'])}/{fmt(node['latency_p99_ms'])} ms, late "
                      f"{node['late_commands']}" if node.get('latency_p50_ms') is not None else

@@ -543,7 +543,7 @@ def test_realtime_plant_integrates_skipped_periods_and_publishes_its_loop_timing
     clock_pub = d.node.create_publisher(Clock, '/clock', 10)
     rows = []
     d.node.create_subscription(Float64MultiArray, '/follower/plant_loop_timing',
-                               lambda m: rows.append(np.reshape(m.data, (m.layout.dim[0].size, 4))), 10)
+                               lambda m: rows.append(np.reshape(m.data, (m.layout.dim[0].size, 5))), 10)
     try:
         assert d.spin(lambda: clock_pub.get_subscription_count() > 0, 10)
         clock_pub.publish(Clock(clock=stamp_from_ns(0)))

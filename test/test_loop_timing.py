@@ -21,7 +21,7 @@ def plant_rows(periods, latencies):
     wake = np.concatenate([[0.0], np.cumsum(periods)])
     log = LoopTimingLog(PLANT_FIELDS)
     for k, (w, lat) in enumerate(zip(wake, latencies, strict=True)):
-        log.add(float(k), log.period_since_last(int(round(w * 1e9))), w - k * T, lat)
+        log.add(float(k), w, log.period_since_last(int(round(w * 1e9))), w - k * T, lat)
     return log.drain()
 
 
@@ -42,8 +42,8 @@ def test_rows_may_arrive_out_of_order_and_the_drain_empties_the_log():
     s2 = summarize(rows[::-1].copy(), PLANT_FIELDS, T)
     assert s1 == s2
     log = LoopTimingLog(CONTROLLER_FIELDS)
-    log.add(0.0, math.nan, 1e-4)
-    assert log.drain().shape == (1, 3) and log.drain().shape == (0, 3)
+    log.add(0.0, 1.0, math.nan, 1e-4)
+    assert log.drain().shape == (1, 4) and log.drain().shape == (0, 4)
 
 
 def test_layout_labels_round_trip_and_unknown_layouts_are_refused():
@@ -51,7 +51,7 @@ def test_layout_labels_round_trip_and_unknown_layouts_are_refused():
         assert fields_from_label(layout_label(fields)) == fields
     with pytest.raises(ValueError, match='unknown column layout'):
         fields_from_label('k|bogus')
-    with pytest.raises(ValueError, match='expected 3 values'):
+    with pytest.raises(ValueError, match='expected 4 values'):
         LoopTimingLog(CONTROLLER_FIELDS).add(1.0, 2.0)
 
 

@@ -10,6 +10,8 @@ Rows, one per cycle, columns :data:`PLANT_FIELDS` for a plant, :data:`CONTROLLER
 node that answers messages (controllers, the F/T sensor):
 
 ``k``                  step index of the cycle
+``wake_s``             start of the cycle on CLOCK_MONOTONIC [s] (system-wide: comparable across
+                       processes, e.g. with a stall probe)
 ``period_s``           time since the previous cycle started (wake-up to wake-up); NaN for the first
 ``lateness_s``         plant: wake-up minus the ideal instant t_start + k T (the timer's lateness)
 ``command_latency_s``  plant: arrival of the command answering state k minus the publication of
@@ -29,8 +31,8 @@ import numpy as np
 RT_PRIORITY_ENV = 'HYBRID_RT_PRIORITY'
 """Environment variable: SCHED_FIFO priority of a node process (``arm_sim.ros_common.tune_process``)."""
 
-PLANT_FIELDS = ('k', 'period_s', 'lateness_s', 'command_latency_s')
-CONTROLLER_FIELDS = ('k', 'period_s', 'compute_s')
+PLANT_FIELDS = ('k', 'wake_s', 'period_s', 'lateness_s', 'command_latency_s')
+CONTROLLER_FIELDS = ('k', 'wake_s', 'period_s', 'compute_s')
 PUBLISH_EVERY_S = 1.0
 MISSED_FACTOR = 1.5
 """A period longer than this many nominal periods is a missed cycle."""

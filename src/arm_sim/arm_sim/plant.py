@@ -88,14 +88,15 @@ class ArmPlant:
         """q̈ at the current state under the torque being applied (what an accelerometer reads)."""
         return self.acceleration(self.q, self.qd, self.tau)
 
-    def step(self, tau: np.ndarray, period: float) -> None:
-        """Advance by ``period`` with ``tau`` held (RK4, ``substeps`` sub-steps)."""
+    def step(self, tau: np.ndarray, period: float, substeps: int | None = None) -> None:
+        """Advance by ``period`` with ``tau`` held (RK4 in ``substeps`` sub-steps, default the config's)."""
         tau = np.asarray(tau, dtype=float)
         self.tau = tau
-        h = period / self.config.substeps
+        n = self.config.substeps if substeps is None else substeps
+        h = period / n
         q, qd = self.q, self.qd
         f = self.acceleration
-        for _ in range(self.config.substeps):
+        for _ in range(n):
             a1 = f(q, qd, tau)
             q2, v2 = q + 0.5 * h * qd, qd + 0.5 * h * a1
             a2 = f(q2, v2, tau)

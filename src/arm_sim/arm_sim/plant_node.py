@@ -59,9 +59,10 @@ Realtime (``clock_mode: realtime``)
     integrates the period [t_k, t_k+1] with the commands applied *as they arrived* (zero-order
     hold): the previous torque until the wall-clock instant the command for step k arrived, that
     command from then on (before any command: the initial hold torque). The plant therefore sees
-    the real state -> command latency, not a whole extra period. Stamps are still k T from the
-    plant's start. Commands older than the latest applied one, or stamped in the future, are
-    dropped and counted.
+    the real state -> command latency, not a whole extra period. Each of the two parts gets as many
+    RK4 sub-steps as keep every sub-step within T / ``plant.substeps`` (the lockstep step length).
+    Stamps are still k T from the plant's start. Commands older than the latest applied one, or
+    stamped in the future, are dropped and counted.
     Missed ticks: if the timer skipped ticks (a stalled process or machine), the next tick also
     integrates the skipped periods with the torque being applied (counted in ``skipped_periods``),
     so stamps stay on the wall-clock grid t_k = t_start + k T; the controllers see a step jump.
@@ -186,7 +187,7 @@ class PlantNode(CountsDrops, Node):
                         if clock_mode == 'realtime' else None)
         self._start_ns = 0  # realtime: wake-up of the first tick = the ideal instant of step 0
         self._period_ns = round(self.period * 1e9)
-        self._timing_row: tuple[float, float, float] | None = None  # (k, period, lateness) awaiting its latency
+        self._timing_row: tuple[float, ...] | None = None  # (k, wake, period, lateness) awaiting its latency
         self.get_logger().info(f'{arm} plant ready ({clock_mode}, T = {self.period} s, joints {self.joint_names[0]}..)')
 
     # --- lockstep -------------------------------------------------------------------------------
@@ -211,6 +212,7 @@ class PlantNode(CountsDrops, Node):
             self._publish_state()
 
     def _on_command(self, msg: JointState) -> None:
+        arrived = time.monotonic()  # realtime: the torque applies from here (before validation costs)
         try:
             k = step_index(msg.header.stamp, self.period)
             (tau,) = joint_state_vectors(msg, self.joint_names, ('effort',), 'joint_command')
@@ -223,7 +225,7 @@ class PlantNode(CountsDrops, Node):
                             f'joint_command for step {k} out of order (latest {self._latest_command_k}, now {self.k})')
                 return
             if self._latest_command_k < k == self.k:
-                self._pending_offset = time.monotonic() - self._published_at
+                self._pending_offset = arrived - self._published_at
             self._latest_command, self._latest_command_k = tau, k
             if self._hold_reference is not None:
                 self._hold_reference = None
@@ -255,9 +257,9 @@ class PlantNode(CountsDrops, Node):
             else:
                 before = min(max(offset, 0.0), self.period)
                 if before > 0.0:
-                    self.plant.step(held, before)
+                    self.plant.step(held, before, self._substeps_for(before))
                 if before < self.period:
-                    self.plant.step(new, self.period - before)
+                    self.plant.step(new, self.period - before, self._substeps_for(self.period - before))
             self._pending_offset = None
             self.k += 1
             # A stall (the process or the whole machine descheduled) makes the timer skip ticks; the
@@ -274,7 +276,7 @@ class PlantNode(CountsDrops, Node):
         log = self._timing.log
         if self._timing_row is not None:  # the previous state's row: its command latency is now known
             log.add(*self._timing_row, math.nan if offset is None else offset)
-        self._timing_row = (float(self.k), log.period_since_last(wake_ns),
+        self._timing_row = (float(self.k), wake_ns * 1e-9, log.period_since_last(wake_ns),
                             (wake_ns - self._start_ns - self.k * self._period_ns) * 1e-9)
         if self.realtime_steps and self.k >= self.realtime_steps:
             self._timer.cancel()
@@ -301,6 +303,10 @@ class PlantNode(CountsDrops, Node):
         point.time_from_start = Duration()
         full.points = [point]
         self._full_pub.publish(full)
+
+    def _substeps_for(self, duration: float) -> int:
+        """RK4 sub-steps for part of a period: no sub-step longer than the configured T / substeps."""
+        return max(1, math.ceil(duration / self.period * self.plant.config.substeps - 1e-9))
 
     def destroy_node(self) -> None:
         if self._timing is not None:

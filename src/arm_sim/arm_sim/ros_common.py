@@ -335,7 +335,7 @@ class LoopTimingPublisher:
     def answered(self, k: int, start_ns: int) -> None:
         """A controller/sensor cycle: step ``k``'s callback started at ``start_ns`` and has just published."""
         log = self.log
-        log.add(float(k), log.period_since_last(start_ns), (time.monotonic_ns() - start_ns) * 1e-9)
+        log.add(float(k), start_ns * 1e-9, log.period_since_last(start_ns), (time.monotonic_ns() - start_ns) * 1e-9)
 
     def publish(self) -> None:
         rows = self.log.drain()
