@@ -185,8 +185,10 @@ def bench_realtime(seconds: float, followers: int, rt_priority: int) -> dict[str
     steal0 = steal_seconds()
     with tempfile.TemporaryDirectory() as tmp:
         probe_file = Path(tmp) / 'probe.json'
+        # Above the nodes' priority: the probe must only stall when the machine does, not queue behind them.
+        probe_priority = str(min(99, rt_priority + 10))
         probe = subprocess.Popen([sys.executable, str(Path(__file__).with_name('stall_probe.py')),
-                                  str(seconds + 120.0), str(probe_file), '--rt-priority', str(rt_priority)])
+                                  str(seconds + 120.0), str(probe_file), '--rt-priority', probe_priority])
         try:
             m = run_graph(sc, Path(tmp) / 'run', mode='realtime', plots=False, followers=followers,
                           rt_priority=rt_priority)

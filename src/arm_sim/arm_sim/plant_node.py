@@ -101,11 +101,11 @@ from arm_sim.ros_common import (
     STATE_QOS,
     CountsDrops,
     DropCounter,
+    JointStateWriter,
     LoopTimingPublisher,
     MessageError,
     declare,
     float_array,
-    joint_state,
     joint_state_vectors,
     latest_only,
     reject_unknown_parameters,
@@ -176,6 +176,10 @@ class PlantNode(CountsDrops, Node):
         self._pending_offset: float | None = None  # realtime: arrival of the new command after state t_k [s]
         self._published_at = 0.0
 
+        self._state_msg = JointStateWriter(self.joint_names)  # reused messages (rclpy serializes on publish)
+        self._full_msg = JointTrajectory()
+        self._full_msg.joint_names = self.joint_names
+        self._full_msg.points = [JointTrajectoryPoint(time_from_start=Duration())]
         self._state_pub = self.create_publisher(JointState, 'joint_states', STATE_QOS)
         self._full_pub = self.create_publisher(JointTrajectory, 'joint_state_full', STATE_QOS)
         self._command_sub = self.create_subscription(
@@ -289,19 +293,15 @@ class PlantNode(CountsDrops, Node):
         # latency (realtime) is counted from here.
         p = self.plant
         stamp = step_stamp(self.k, self.period)
-        self._state_pub.publish(joint_state(stamp, self.joint_names, p.q, p.qd, p.tau))
+        self._state_pub.publish(self._state_msg.fill(stamp, p.q, p.qd, p.tau))
         self._published_k = self.k
         self._published_at = time.monotonic()
-        full = JointTrajectory()
+        full, point = self._full_msg, self._full_msg.points[0]
         full.header.stamp = stamp
-        full.joint_names = self.joint_names
-        point = JointTrajectoryPoint()
         point.positions = float_array(p.q)
         point.velocities = float_array(p.qd)
         point.accelerations = float_array(p.measured_acceleration())
         point.effort = float_array(p.tau)
-        point.time_from_start = Duration()
-        full.points = [point]
         self._full_pub.publish(full)
 
     def _substeps_for(self, duration: float) -> int:

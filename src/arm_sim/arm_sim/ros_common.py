@@ -187,6 +187,27 @@ def joint_state(stamp: Time, names: Sequence[str], position: np.ndarray | None =
     return msg
 
 
+class JointStateWriter:
+    """One reused JointState for a publisher that sends the same joint names every step.
+
+    rclpy serializes a message inside ``publish()``, so the object can be refilled for the next
+    step; building a new JointState (header, name list) costs more than the controller's own math.
+    """
+
+    def __init__(self, names: Sequence[str]) -> None:
+        self.msg = JointState()
+        self.msg.name = list(names)
+
+    def fill(self, stamp: Time, position: np.ndarray | None = None, velocity: np.ndarray | None = None,
+             effort: np.ndarray | None = None) -> JointState:
+        msg = self.msg
+        msg.header.stamp = stamp
+        msg.position = float_array(position) if position is not None else array.array('d')
+        msg.velocity = float_array(velocity) if velocity is not None else array.array('d')
+        msg.effort = float_array(effort) if effort is not None else array.array('d')
+        return msg
+
+
 def check_names(msg: JointState, names: Sequence[str]) -> None:
     """Joint names, when given, must be ours in our order (an empty list means 'in order')."""
     if len(msg.name) and list(msg.name) != list(names):

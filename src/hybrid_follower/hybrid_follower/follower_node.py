@@ -121,12 +121,12 @@ from arm_sim.ros_common import (
     TARGET_QOS,
     CountsDrops,
     DropCounter,
+    JointStateWriter,
     LoopTimingPublisher,
     MessageError,
     ParameterError,
     declare,
     float_array,
-    joint_state,
     latest_only,
     period_ns,
     reject_unknown_parameters,
@@ -298,6 +298,10 @@ class FollowerNode(CountsDrops, Node):
             self._subs.append(self.create_subscription(
                 JointTrajectory, f'{lns}/joint_state_full', self._on_leader_full, state_qos))
         self._status_pub = self.create_publisher(Float64MultiArray, f'{fns}/status', STATUS_QOS)
+        self._command = JointStateWriter(self.follower_names)  # reused messages (rclpy serializes on publish)
+        self._status_msg = Float64MultiArray()
+        self._status_msg.layout.dim = [MultiArrayDimension(label='follower_status', size=len(STATUS_LAYOUT),
+                                                           stride=len(STATUS_LAYOUT))]
         self._timing = (LoopTimingPublisher(self, CONTROLLER_FIELDS, f'{fns}/controller_loop_timing')
                         if self.realtime else None)
         self._watchdog = None
@@ -576,7 +580,7 @@ class FollowerNode(CountsDrops, Node):
             f_d[:3] = self.force_override
         out = self.safe.step(q, qd, leader_state, wrench, f_d, override=self.force_override is not None)
         if out.torque is not None:
-            self._command_pub.publish(joint_state(step_stamp(k, self.period), self.follower_names, effort=out.torque))
+            self._command_pub.publish(self._command.fill(step_stamp(k, self.period), effort=out.torque))
             if self._timing is not None:
                 self._timing.answered(k, start_ns)
         else:
@@ -638,14 +642,10 @@ class FollowerNode(CountsDrops, Node):
         self.last_status = status
         self._status_pub.publish(self._status_message(status))
 
-    @staticmethod
-    def _status_message(status: np.ndarray) -> Float64MultiArray:
-        msg = Float64MultiArray()
-        msg.layout.dim = [MultiArrayDimension(label='follower_status', size=len(STATUS_LAYOUT),
-                                              stride=len(STATUS_LAYOUT))]
+    def _status_message(self, status: np.ndarray) -> Float64MultiArray:
+        msg = self._status_msg
         msg.data = float_array(status)
         return msg
-
 
     def destroy_node(self) -> None:
         if self._timing is not None:

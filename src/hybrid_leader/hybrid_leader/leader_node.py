@@ -40,10 +40,10 @@ from arm_sim.ros_common import (
     STATE_QOS,
     CountsDrops,
     DropCounter,
+    JointStateWriter,
     LoopTimingPublisher,
     MessageError,
     declare_graph_node,
-    joint_state,
     joint_state_vectors,
     latest_only,
     period_ns,
@@ -82,6 +82,7 @@ class LeaderNode(CountsDrops, Node):
                                              STATE_QOS if clock_mode == 'lockstep' else latest_only(STATE_QOS))
         self._timing = (LoopTimingPublisher(self, CONTROLLER_FIELDS, 'controller_loop_timing')
                         if clock_mode == 'realtime' else None)
+        self._command = JointStateWriter(self.joint_names)
         self._pub = self.create_publisher(JointState, 'joint_command', COMMAND_QOS)  # last: see clock_node start-up
         self.get_logger().info(f'leader controller ready ({type(scenario.trajectory).__name__} reference)')
 
@@ -101,7 +102,7 @@ class LeaderNode(CountsDrops, Node):
         if not np.all(np.isfinite(tau)):
             self._drops('non_finite', f'step {k}: the tracking law gave a non-finite torque; no command')
             return
-        self._pub.publish(joint_state(msg.header.stamp, self.joint_names, effort=tau))
+        self._pub.publish(self._command.fill(msg.header.stamp, effort=tau))
         if self._timing is not None:
             self._timing.answered(k, start_ns)
 

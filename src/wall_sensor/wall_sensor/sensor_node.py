@@ -80,6 +80,8 @@ class WallSensorNode(CountsDrops, Node):
         self._reference = StepReference(self._period_ns, clock_mode == 'realtime')
         self._drops = DropCounter(self.get_logger())
         self.last_k = -1
+        self._out = WrenchStamped()
+        self._out.header.frame_id = self.frame_id
         self._pub = self.create_publisher(WrenchStamped, 'wrench', SENSOR_QOS)
         self._timing = (LoopTimingPublisher(self, CONTROLLER_FIELDS, 'sensor_loop_timing')
                         if clock_mode == 'realtime' else None)
@@ -98,9 +100,8 @@ class WallSensorNode(CountsDrops, Node):
             return
         self._reference.observe(k, time.monotonic_ns())
         self.last_k = k
-        out = WrenchStamped()
+        out = self._out  # reused (rclpy serializes on publish)
         out.header.stamp = msg.header.stamp
-        out.header.frame_id = self.frame_id
         set_wrench(out.wrench, self.sensor.measure(q, qd))
         self._pub.publish(out)
         if self._timing is not None:
