@@ -232,7 +232,12 @@ def main(argv: list[str] | None = None) -> int:
         if len(scaling) > 1:
             walls = np.array([s['lockstep_wall_s'] for s in scaling])
             ns = np.array([s['followers'] for s in scaling])
-            out['lockstep_wall_s_per_follower'] = float(np.polyfit(ns, walls, 1)[0])
+            slope, intercept = np.polyfit(ns, walls, 1)
+            fit = slope * ns + intercept
+            out['lockstep_wall_s_per_follower'] = float(slope)
+            out['lockstep_wall_s_intercept'] = float(intercept)
+            out['lockstep_wall_linear_fit_r2'] = float(1.0 - np.sum((walls - fit) ** 2)
+                                                       / max(np.sum((walls - walls.mean()) ** 2), 1e-12))
         seconds = 2.0 if args.quick else args.realtime_seconds
         if seconds > 0:
             runs = [bench_realtime(seconds, n, args.rt_priority) for n in ([1] if args.quick else args.followers)]
@@ -261,7 +266,8 @@ def print_table(out: dict[str, object]) -> None:
         if key.endswith('_ratio'):
             print(f'{key:32s} {value:12.2f}')
     for key in ('control_step_speedup', 'headless_rtf', 'lockstep_rtf', 'lockstep_wall_s_per_follower',
-                'realtime_latency_p50_ms_per_follower', 'plant_substeps'):
+                'lockstep_wall_s_intercept', 'lockstep_wall_linear_fit_r2', 'realtime_latency_p50_ms_per_follower',
+                'plant_substeps'):
         if key in out:
             print(f'{key:32s} {out[key]:12.2f}')
     for s in out.get('lockstep_scaling', []):
