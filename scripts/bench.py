@@ -30,17 +30,39 @@ from hybrid_follower.headless import HeadlessSimulation
 from hybrid_follower.scenario import load_scenario
 
 
-def timeit(fn, repeats: int) -> dict[str, float]:
-    """Median and p99 of ``fn()`` in microseconds (after a short warm-up)."""
-    for _ in range(min(50, repeats)):
-        fn()
-    samples = np.empty(repeats)
+def interleaved_timing(fns: dict[str, object], repeats: int, rounds: int = 30,
+                       base: str = 'pinocchio_all_terms_us') -> dict[str, object]:
+    """Per function: median and p99 of one call [µs], and its ratio to ``base``.
+
+    The functions are timed side by side: ``rounds`` rounds, each calling every function
+    ``repeats / rounds`` times in turn, so a burst of load from another tenant of this shared
+    machine hits all of them alike. The ratio is the median over rounds of (round median / base's
+    round median); median and p99 are over every call.
+    """
+    batch = max(5, repeats // rounds)
     clock = time.perf_counter_ns
-    for i in range(repeats):
-        t0 = clock()
-        fn()
-        samples[i] = clock() - t0
-    return {'median': float(np.median(samples) / 1e3), 'p99': float(np.percentile(samples, 99) / 1e3)}
+    samples = {name: [] for name in fns}
+    round_medians = {name: [] for name in fns}
+    for fn in fns.values():  # warm-up
+        for _ in range(20):
+            fn()
+    for _ in range(rounds):
+        for name, fn in fns.items():
+            times = np.empty(batch)
+            for i in range(batch):
+                t0 = clock()
+                fn()
+                times[i] = clock() - t0
+            samples[name].append(times)
+            round_medians[name].append(np.median(times))
+    out: dict[str, object] = {}
+    base_rounds = np.array(round_medians[base])
+    for name in fns:
+        allt = np.concatenate(samples[name]) / 1e3
+        out[name] = {'median': float(np.median(allt)), 'p99': float(np.percentile(allt, 99))}
+        if name != base:
+            out[name[:-3] + '_ratio'] = float(np.median(np.array(round_medians[name]) / base_rounds))
+    return out
 
 
 def cpu_name() -> str:
@@ -100,30 +122,26 @@ def bench_control(repeats: int) -> dict[str, object]:
         fp.q, fp.qd = q.copy(), qd.copy()
         fp.step(fp.tau, sc.control_period)
 
-    results: dict[str, object] = {
-        'pinocchio_all_terms_us': timeit(lambda: pin.computeAllTerms(model, data, q, qd), repeats),
-        'control_step_us': timeit(lambda: law.compute(q, qd, leader, wrench, f_d, 'sensor'), repeats),
-        'leader_observer_us': timeit(lambda: observer.motion(ql, qdl, qddl), repeats),
-        'control_step_with_leader_us': timeit(
-            lambda: law.compute(q, qd, observer.motion(ql, qdl, qddl), wrench, f_d, 'sensor'), repeats),
-        'safe_step_us': timeit(lambda: safe.step(q, qd, leader_state, wrench, f_d), repeats),
-        'reference_control_step_us': timeit(
-            lambda: reference_law.compute(q, qd, leader, wrench, f_d, 'sensor'), repeats),
-        'reference_control_step_with_leader_us': timeit(
-            lambda: reference_law.compute(q, qd, reference_observer.motion(ql, qdl, qddl), wrench, f_d, 'sensor'),
-            repeats),
-        'leader_controller_us': timeit(lambda: sim.leader_controller.compute(2.5, ql, qdl), repeats),
-        'plant_step_us': timeit(plant_step, max(200, repeats // 5)),
-        'plant_substeps': sc.plant.substeps,
+    fns = {
+        'pinocchio_all_terms_us': lambda: pin.computeAllTerms(model, data, q, qd),
+        'control_step_us': lambda: law.compute(q, qd, leader, wrench, f_d, 'sensor'),
+        'leader_observer_us': lambda: observer.motion(ql, qdl, qddl),
+        'control_step_with_leader_us': lambda: law.compute(q, qd, observer.motion(ql, qdl, qddl), wrench, f_d,
+                                                           'sensor'),
+        'safe_step_us': lambda: safe.step(q, qd, leader_state, wrench, f_d),
+        'reference_control_step_us': lambda: reference_law.compute(q, qd, leader, wrench, f_d, 'sensor'),
+        'reference_control_step_with_leader_us': lambda: reference_law.compute(
+            q, qd, reference_observer.motion(ql, qdl, qddl), wrench, f_d, 'sensor'),
+        'leader_controller_us': lambda: sim.leader_controller.compute(2.5, ql, qdl),
     }
     for name in COMPARISON_CONTROLLERS:
         other = make_controller(sim.model, replace(sc.follower.control, controller=name), period=sc.control_period)
-        other.compute(q, qd, leader, wrench, f_d, 'sensor')
-        results[f'controller_{name}_us'] = timeit(lambda c=other: c.compute(q, qd, leader, wrench, f_d, 'sensor'),
-                                                   repeats)
-    base = results['pinocchio_all_terms_us']['median']
-    for key in [k for k in results if k.endswith('_us') and k != 'pinocchio_all_terms_us']:
-        results[key[:-3] + '_ratio'] = results[key]['median'] / base
+        fns[f'controller_{name}_us'] = lambda c=other: c.compute(q, qd, leader, wrench, f_d, 'sensor')
+    results = interleaved_timing(fns, repeats)
+    plant = interleaved_timing({'pinocchio_all_terms_us': fns['pinocchio_all_terms_us'], 'plant_step_us': plant_step},
+                               max(200, repeats // 5))
+    results['plant_step_us'], results['plant_step_ratio'] = plant['plant_step_us'], plant['plant_step_ratio']
+    results['plant_substeps'] = sc.plant.substeps
     results['control_step_speedup'] = (results['reference_control_step_us']['median']
                                        / results['control_step_us']['median'])
     return results
