@@ -101,6 +101,7 @@ from arm_sim.ros_common import (
     STATE_QOS,
     CountsDrops,
     DropCounter,
+    FlushesLoopTiming,
     JointStateWriter,
     LoopTimingPublisher,
     MessageError,
@@ -120,7 +121,7 @@ ARMS = ('leader', 'follower')
 CLOCK_MODES = ('lockstep', 'realtime')
 
 
-class PlantNode(CountsDrops, Node):
+class PlantNode(CountsDrops, FlushesLoopTiming, Node):
     """Integrates one arm; lockstep on ``/clock`` or free-running on a wall-clock timer."""
 
     def __init__(self, scenario: WorldSpec | None = None, node_name: str = 'plant', **kwargs) -> None:
@@ -307,11 +308,6 @@ class PlantNode(CountsDrops, Node):
     def _substeps_for(self, duration: float) -> int:
         """RK4 sub-steps for part of a period: no sub-step longer than the configured T / substeps."""
         return max(1, math.ceil(duration / self.period * self.plant.config.substeps - 1e-9))
-
-    def destroy_node(self) -> None:
-        if self._timing is not None:
-            self._timing.flush()
-        super().destroy_node()
 
     def _own_hold(self) -> None:
         """Command watchdog (realtime): one period under the plant's own joint hold."""

@@ -376,6 +376,19 @@ class LoopTimingPublisher:
         self._pub.wait_for_all_acked(Duration(seconds=timeout_s))
 
 
+class FlushesLoopTiming:
+    """Mixin for a node with a ``_timing`` (:class:`LoopTimingPublisher`, or None outside realtime):
+    the rows not yet published go out, and are waited for, when the node is destroyed. List it
+    before ``Node`` in the bases."""
+
+    _timing: LoopTimingPublisher | None = None
+
+    def destroy_node(self) -> None:
+        if self._timing is not None:
+            self._timing.flush()
+        super().destroy_node()
+
+
 def tune_process(logger: Any) -> None:
     """Once the node is built: freeze the heap for the garbage collector, optionally SCHED_FIFO.
 

@@ -121,6 +121,7 @@ from arm_sim.ros_common import (
     TARGET_QOS,
     CountsDrops,
     DropCounter,
+    FlushesLoopTiming,
     JointStateWriter,
     LoopTimingPublisher,
     MessageError,
@@ -204,7 +205,7 @@ def _check_gain(name: str, value) -> str | None:
     return None
 
 
-class FollowerNode(CountsDrops, Node):
+class FollowerNode(CountsDrops, FlushesLoopTiming, Node):
     """Pairs leader state, follower state and wrench by stamp and publishes the hybrid torque."""
 
     def __init__(self, scenario: Scenario | None = None, node_name: str = 'follower_controller', **kwargs) -> None:
@@ -646,11 +647,6 @@ class FollowerNode(CountsDrops, Node):
         msg = self._status_msg
         msg.data = float_array(status)
         return msg
-
-    def destroy_node(self) -> None:
-        if self._timing is not None:
-            self._timing.flush()
-        super().destroy_node()
 
 
 def main(args: list[str] | None = None) -> int:

@@ -40,6 +40,7 @@ from arm_sim.ros_common import (
     STATE_QOS,
     CountsDrops,
     DropCounter,
+    FlushesLoopTiming,
     JointStateWriter,
     LoopTimingPublisher,
     MessageError,
@@ -61,7 +62,7 @@ from hybrid_leader.tracking import LeaderSetup, TrackingController, load_leader_
 MAX_LEAD_PERIODS = 10  # a state stamped further ahead of the newest accepted one is 'stamp_future'
 
 
-class LeaderNode(CountsDrops, Node):
+class LeaderNode(CountsDrops, FlushesLoopTiming, Node):
     """Answers every leader state t_k with the tracking torque for X_d(t_k)."""
 
     def __init__(self, scenario: LeaderSetup | None = None, node_name: str = 'leader_controller', **kwargs) -> None:
@@ -105,11 +106,6 @@ class LeaderNode(CountsDrops, Node):
         self._pub.publish(self._command.fill(msg.header.stamp, effort=tau))
         if self._timing is not None:
             self._timing.answered(k, start_ns)
-
-    def destroy_node(self) -> None:
-        if self._timing is not None:
-            self._timing.flush()
-        super().destroy_node()
 
 
 def main(args: list[str] | None = None) -> int:

@@ -42,6 +42,7 @@ from arm_sim.ros_common import (
     STATE_QOS,
     CountsDrops,
     DropCounter,
+    FlushesLoopTiming,
     LoopTimingPublisher,
     MessageError,
     declare_graph_node,
@@ -63,7 +64,7 @@ from wall_sensor.sensor import ForceTorqueSensor, SensorSetup, load_sensor_setup
 MAX_LEAD_PERIODS = 10  # a state stamped further ahead of the newest accepted one is 'stamp_future'
 
 
-class WallSensorNode(CountsDrops, Node):
+class WallSensorNode(CountsDrops, FlushesLoopTiming, Node):
     """Measures the contact wrench of every follower state and publishes it like a real F/T sensor."""
 
     def __init__(self, scenario: SensorSetup | None = None, node_name: str = 'wall_sensor', **kwargs) -> None:
@@ -106,11 +107,6 @@ class WallSensorNode(CountsDrops, Node):
         self._pub.publish(out)
         if self._timing is not None:
             self._timing.answered(k, start_ns)
-
-    def destroy_node(self) -> None:
-        if self._timing is not None:
-            self._timing.flush()
-        super().destroy_node()
 
 
 def main(args: list[str] | None = None) -> int:
