@@ -237,6 +237,12 @@ def main(argv: list[str] | None = None) -> int:
                    help='SCHED_FIFO priority of the nodes in the realtime runs (default 50; 0 = normal); one more '
                         'one-follower run at normal priority is made for comparison')
     args = p.parse_args(argv)
+    if args.json:  # fail now, not after ten minutes of measuring
+        try:
+            args.json.parent.mkdir(parents=True, exist_ok=True)
+            args.json.touch()
+        except OSError as exc:
+            p.error(f'--json {args.json}: cannot write ({exc.strerror})')
     repeats = 300 if args.quick else 3000
     out: dict[str, object] = {'machine': {'cpu': cpu_name(), 'cores': os.cpu_count(), **versions()}}
     out.update(bench_control(repeats))
