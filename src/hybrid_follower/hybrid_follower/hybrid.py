@@ -197,7 +197,6 @@ def _minus_b_dot_times(w0: float, w1: float, w2: float, cf: float, sf: float, ct
 
 
 _TWO_PI = 2.0 * math.pi
-_ZERO6 = np.zeros(6)
 
 
 class HybridController:
