@@ -131,7 +131,9 @@ def test_sigkilled_controller_stops_the_run_and_keeps_the_bag(tmp_path):
 def test_sigkilled_recorder_bag_is_salvaged(tmp_path):
     out = tmp_path / 'run'
     proc = start_run(out)
-    pids = wait_stepping(proc, out, seconds=1.5)
+    # 3 s in (of ~5.5 s): a writer that matched the recorder late delivers its transient-local history
+    # only then; killed at 1.5 s, one run's salvaged bag had no follower command yet (a flake, not a loss).
+    pids = wait_stepping(proc, out, seconds=3.0)
     os.kill(pids['recorder'], signal.SIGKILL)
     status, err, _ = finish(proc)
     assert status != 0
@@ -139,6 +141,7 @@ def test_sigkilled_recorder_bag_is_salvaged(tmp_path):
     assert_no_orphans(pids)
     assert (out / 'bag.partial').is_dir()  # the damaged original, kept
     steps = steps_by_topic(out / 'bag')  # opens with rosbags
+    assert all(t in steps for t in LOOP_TOPICS), (sorted(steps), err)
     last = min(max(steps[t]) for t in LOOP_TOPICS)
     assert last > 50
     assert_contiguous_up_to(steps, last - 1)

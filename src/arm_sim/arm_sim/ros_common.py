@@ -31,9 +31,11 @@ the graph must reproduce the headless loop bit for bit, so the data path may not
     clock sample gets it again from the coordinator's re-announcement (it repeats the current
     step's clock when nothing has moved for 0.2 s; a repeated stamp is idempotent).
 ``STATUS_QOS``
-    reliable, volatile (compatible with any peer), writer history ``HISTORY_DEPTH``: the status is
-    part of a run's record (the bag analysis reads F_d from it), and with depth 10 a recorder that
-    lagged on a busy machine lost some (seen: 194 of 200 steps).
+    reliable, transient-local, writer history ``HISTORY_DEPTH``: the status is part of a run's
+    record (the bag analysis reads F_d from it). With depth 10 a recorder that lagged on a busy
+    machine lost some (seen: 194 of 200 steps); volatile, a recorder that the status writer matched
+    a few steps late lost the first ones (seen: steps 0-24). A transient-local writer still
+    matches volatile readers (``ros2 topic echo``).
 ``TARGET_QOS``
     reliable, keep-last 10, volatile: operator input, compatible with any peer.
 
@@ -100,7 +102,7 @@ CLOCK_READER_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliabi
 """How the plants read /clock: volatile, so any clock source matches (``ros2 bag play --clock``)."""
 
 STATUS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=HISTORY_DEPTH, reliability=ReliabilityPolicy.RELIABLE,
-                        durability=DurabilityPolicy.VOLATILE)
+                        durability=DurabilityPolicy.TRANSIENT_LOCAL)
 """Health and analysis topics (``/follower/status``, ``*_loop_timing``)."""
 
 TARGET_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
