@@ -83,10 +83,8 @@ def vector(values: Any, length: int, what: str = 'vector') -> np.ndarray:
         raise MessageError('empty', f'{what}: empty, expected {length} values')
     if out.size != length:
         raise MessageError('length', f'{what}: expected {length} values, got {out.size}')
-    if not math.isfinite(float(np.dot(out, out))):  # NaN/inf propagate (overflow only beyond ~1e154)
+    if not np.isfinite(out).all():
         bad = [i for i, x in enumerate(out) if not math.isfinite(x)]
-        if not bad:  # finite but huge: the dot product overflowed
-            return out
         raise MessageError('non_finite', f'{what}: non-finite value at index {bad}')
     return out
 
