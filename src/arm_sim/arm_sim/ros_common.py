@@ -414,7 +414,10 @@ def tune_process(logger: Any) -> None:
         raise ParameterError(f'{RT_PRIORITY_ENV}: expected an integer 0..99 (0 = normal scheduling), got {value!r}')
     try:
         for tid in os.listdir('/proc/self/task'):
-            os.sched_setscheduler(int(tid), os.SCHED_FIFO, os.sched_param(priority))
+            try:
+                os.sched_setscheduler(int(tid), os.SCHED_FIFO, os.sched_param(priority))
+            except ProcessLookupError:
+                pass  # the thread ended meanwhile
     except (PermissionError, AttributeError, OSError) as exc:
         logger.warning(f'{RT_PRIORITY_ENV}={priority}: cannot switch to SCHED_FIFO ({exc}); normal scheduling')
         return
