@@ -70,3 +70,27 @@ def test_rt_priority_zero_keeps_normal_scheduling(monkeypatch):
     monkeypatch.setenv(RT_PRIORITY_ENV, '0')
     tune_process(rclpy.logging.get_logger('test'))
     assert os.sched_getscheduler(0) == os.SCHED_OTHER
+
+
+def test_rt_priority_switches_every_thread_or_warns():
+    """In a child process (the test session keeps normal scheduling): with HYBRID_RT_PRIORITY=5 every
+    thread of the process runs SCHED_FIFO 5 afterwards - or, without the privilege, none does and
+    the node says so."""
+    import subprocess
+    import sys
+    code = (
+        "import os, threading, time\n"
+        "import rclpy.logging\n"
+        "from arm_sim.ros_common import tune_process\n"
+        "t = threading.Thread(target=time.sleep, args=(2,), daemon=True); t.start()\n"
+        "tune_process(rclpy.logging.get_logger('probe'))\n"
+        "print(sorted({os.sched_getscheduler(int(x)) for x in os.listdir('/proc/self/task')}))\n"
+    )
+    env = {**os.environ, 'HYBRID_RT_PRIORITY': '5'}
+    res = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True, env=env, timeout=60)
+    assert res.returncode == 0, res.stderr
+    policies = res.stdout.strip().splitlines()[-1]
+    if policies == str([os.SCHED_FIFO]):
+        assert 'SCHED_FIFO priority 5' in res.stderr
+    else:
+        assert policies == str([os.SCHED_OTHER]) and 'cannot switch to SCHED_FIFO' in res.stderr, res.stderr
