@@ -30,3 +30,15 @@ def arm(robot_config) -> ArmModel:
 @pytest.fixture
 def rng() -> np.random.Generator:
     return np.random.default_rng(12345)
+
+
+@pytest.fixture
+def context():
+    """A fresh rclpy Context per test (rclpy's own test idiom), shut down afterwards."""
+    import rclpy  # here, so that the pure-math tests never load rclpy
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    try:
+        yield ctx
+    finally:
+        ctx.try_shutdown()

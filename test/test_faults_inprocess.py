@@ -71,16 +71,6 @@ def reference():
     return scenario, ts, wrenches
 
 
-@pytest.fixture
-def context():
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx)
-    try:
-        yield ctx
-    finally:
-        ctx.try_shutdown()
-
-
 class Driver:
     """Publishes the follower's inputs and collects its outputs, on one executor with the node under test."""
 

@@ -49,16 +49,6 @@ QL = slice(COL['ql1'], COL['ql6'] + 1)
 QDL = slice(COL['qdl1'], COL['qdl6'] + 1)
 
 
-@pytest.fixture
-def context():
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx)
-    try:
-        yield ctx
-    finally:
-        ctx.try_shutdown()
-
-
 class Recorder(Node):
     """Collects every state and command of both arms, keyed by step (duplicates kept, to count them)."""
 

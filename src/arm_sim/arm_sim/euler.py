@@ -47,7 +47,13 @@ def euler_zyx(rotation: np.ndarray, previous: np.ndarray | None = None) -> np.nd
     continuous (no 2π jumps). θ never wraps on the principal branch.
     """
     r = rotation
-    r00, r10, r20, r21, r22 = float(r[0, 0]), float(r[1, 0]), float(r[2, 0]), float(r[2, 1]), float(r[2, 2])
+    return np.array(euler_zyx_entries(float(r[0, 0]), float(r[1, 0]), float(r[2, 0]), float(r[2, 1]),
+                                      float(r[2, 2]), previous))
+
+
+def euler_zyx_entries(r00: float, r10: float, r20: float, r21: float, r22: float,
+                      previous=None) -> tuple[float, float, float]:
+    """:func:`euler_zyx` from the five entries of R it reads, on floats (the per-step path)."""
     theta = math.atan2(-r20, math.hypot(r00, r10))
     phi = math.atan2(r10, r00)
     psi = math.atan2(r21, r22)
@@ -55,7 +61,23 @@ def euler_zyx(rotation: np.ndarray, previous: np.ndarray | None = None) -> np.nd
         p0, p2 = float(previous[0]), float(previous[2])
         phi = p0 + wrap_angle(phi - p0)
         psi = p2 + wrap_angle(psi - p2)
-    return np.array([phi, theta, psi])
+    return phi, theta, psi
+
+
+def checked_cos_theta(theta: float, min_cos_theta: float) -> float:
+    """cos θ, or :class:`EulerSingularityError` when |cos θ| < ``min_cos_theta`` (B of 4.6 singular)."""
+    ct = math.cos(theta)
+    if abs(ct) < min_cos_theta:
+        raise EulerSingularityError(f'Euler representation singular: |cos(theta)| = {abs(ct):.2e} < {min_cos_theta:g}')
+    return ct
+
+
+def b_dot_times(cf: float, sf: float, ct: float, st: float, dphi: float, dth: float,
+                dpsi: float) -> tuple[float, float, float]:
+    """Ḃ(Θ, Θ̇) Θ̇ (B of 4.6) from cos/sin of φ and θ and Θ̇, as three floats."""
+    return (-cf * dphi * dth + (-sf * ct * dphi - cf * st * dth) * dpsi,
+            -sf * dphi * dth + (cf * ct * dphi - sf * st * dth) * dpsi,
+            -ct * dth * dpsi)
 
 
 def b_matrix(theta: np.ndarray) -> np.ndarray:
@@ -82,9 +104,7 @@ def b_matrix_dot(theta: np.ndarray, theta_dot: np.ndarray) -> np.ndarray:
 def b_matrix_inverse(theta: np.ndarray, min_cos_theta: float = 1e-3) -> np.ndarray:
     """B(Θ)^-1 in closed form; raises :class:`EulerSingularityError` when |cos θ| < ``min_cos_theta``."""
     phi, th, _ = theta
-    ct = math.cos(th)
-    if abs(ct) < min_cos_theta:
-        raise EulerSingularityError(f'Euler representation singular: |cos(theta)| = {abs(ct):.2e} < {min_cos_theta:g}')
+    ct = checked_cos_theta(th, min_cos_theta)
     cf, sf = math.cos(phi), math.sin(phi)
     tt = math.sin(th) / ct
     # Rows: φ̇, θ̇, ψ̇ from ω.

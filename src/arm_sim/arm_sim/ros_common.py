@@ -74,7 +74,7 @@ from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 from arm_sim import validation
 from arm_sim.loop_timing import PUBLISH_EVERY_S, RT_PRIORITY_ENV, LoopTimingLog, layout_label
 from arm_sim.robot_config import N_JOINTS
-from arm_sim.validation import DROP_REASONS, MessageError, new_counts
+from arm_sim.validation import DROP_REASONS, MessageError, StepReference, new_counts, step_of
 
 __all__ = ['DROP_REASONS', 'MessageError']  # re-exported: the nodes import them from here
 
@@ -177,16 +177,8 @@ def as_vector(field: Any, length: int = N_JOINTS, what: str = 'vector') -> np.nd
 
 def joint_state(stamp: Time, names: Sequence[str], position: np.ndarray | None = None,
                 velocity: np.ndarray | None = None, effort: np.ndarray | None = None) -> JointState:
-    msg = JointState()
-    msg.header.stamp = stamp
-    msg.name = list(names)
-    if position is not None:
-        msg.position = float_array(position)
-    if velocity is not None:
-        msg.velocity = float_array(velocity)
-    if effort is not None:
-        msg.effort = float_array(effort)
-    return msg
+    """A new JointState (a node that publishes every step reuses one: :class:`JointStateWriter`)."""
+    return JointStateWriter(names).fill(stamp, position, velocity, effort)
 
 
 class JointStateWriter:
@@ -299,6 +291,36 @@ class DropCounter:
 
 
 # --- parameters --------------------------------------------------------------------------------
+
+MAX_LEAD_PERIODS = 10
+"""A state stamped further ahead than this of the newest accepted step is 'stamp_future'."""
+
+
+class StateInput:
+    """The joint states of one arm for a node that answers each exactly once, in stamp order (the
+    leader controller, the wrist sensor): :meth:`accept` gives the step and (q, q̇) of a state, or
+    None after counting why it was dropped (not newer than the last one, more than
+    :data:`MAX_LEAD_PERIODS` ahead, malformed; see :mod:`arm_sim.validation`)."""
+
+    def __init__(self, period_ns: int, realtime: bool, joint_names: Sequence[str], drops: DropCounter) -> None:
+        self.period_ns = period_ns
+        self.joint_names = joint_names
+        self.last_k = -1
+        self._reference = StepReference(period_ns, realtime)
+        self._drops = drops
+
+    def accept(self, msg: JointState) -> tuple[int, np.ndarray, np.ndarray] | None:
+        try:
+            k = step_of(stamp_to_ns(msg.header.stamp), self.period_ns, 'joint_states', last=self.last_k,
+                        reference=self._reference.current(time.monotonic_ns()), max_lead=MAX_LEAD_PERIODS)
+            q, qd = joint_state_vectors(msg, self.joint_names, ('position', 'velocity'))
+        except MessageError as exc:
+            self._drops.exc(exc)
+            return None
+        self._reference.observe(k, time.monotonic_ns())
+        self.last_k = k
+        return k, q, qd
+
 
 def declare(node: Node, name: str, default: Any, description: str, read_only: bool = True,
             dynamic_typing: bool = False) -> Any:

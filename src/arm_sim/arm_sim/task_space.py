@@ -12,7 +12,7 @@ import eigenpy
 import numpy as np
 import pinocchio as pin
 
-from arm_sim.euler import b_matrix_inverse, euler_zyx, wrap_angle
+from arm_sim.euler import b_dot_times, b_matrix_inverse, euler_zyx, wrap_angle
 from arm_sim.model import ArmTerms
 
 
@@ -28,13 +28,10 @@ class TaskState:
 
 
 def _b_dot_times(theta: np.ndarray, theta_dot: np.ndarray) -> tuple[float, float, float]:
-    """Ḃ(Θ, Θ̇) Θ̇ as three floats (scalar math: this runs every control step)."""
+    """Ḃ(Θ, Θ̇) Θ̇ as three floats (:func:`arm_sim.euler.b_dot_times` on arrays)."""
     phi, th = float(theta[0]), float(theta[1])
-    dphi, dth, dpsi = float(theta_dot[0]), float(theta_dot[1]), float(theta_dot[2])
-    cf, sf, ct, st = math.cos(phi), math.sin(phi), math.cos(th), math.sin(th)
-    return (-cf * dphi * dth + (-sf * ct * dphi - cf * st * dth) * dpsi,
-            -sf * dphi * dth + (cf * ct * dphi - sf * st * dth) * dpsi,
-            -ct * dth * dpsi)
+    return b_dot_times(math.cos(phi), math.sin(phi), math.cos(th), math.sin(th),
+                       float(theta_dot[0]), float(theta_dot[1]), float(theta_dot[2]))
 
 
 def euler_acceleration(theta: np.ndarray, theta_dot: np.ndarray, b_inverse: np.ndarray,

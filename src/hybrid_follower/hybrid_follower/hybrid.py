@@ -23,7 +23,7 @@ import eigenpy
 import numpy as np
 import pinocchio as pin
 from arm_sim.config import ConfigError, as_mapping, as_positive, as_vector, check_keys, choice
-from arm_sim.euler import EulerSingularityError
+from arm_sim.euler import b_dot_times, checked_cos_theta, euler_zyx_entries, wrap_angle
 from arm_sim.model import LWA, ArmModel
 from arm_sim.task_space import RigidTransform, leader_task_motion
 
@@ -121,7 +121,6 @@ class HybridOutput:
     u: np.ndarray
     force: np.ndarray  # F used (world frame; the thesis's F)
     mobility: np.ndarray | None = field(default=None, repr=False)  # W if a law forms it (the thesis law only needs W v)
-    jacobian: np.ndarray | None = field(default=None, repr=False)  # J of this step if the law exposes it
 
 
 class LeaderObserver:
@@ -153,50 +152,23 @@ class LeaderObserver:
             pin.updateFramePlacement(model, data, fid).homogeneous.tolist()
         vx, vy, vz, w0, w1, w2 = pin.getFrameVelocity(model, data, fid, LWA).vector.tolist()
         ax, ay, az, a0, a1, a2 = pin.getFrameClassicalAcceleration(model, data, fid, LWA).vector.tolist()
-        phi, theta, psi = _euler_zyx(r00, r10, r20, r21, r22, self._euler)
+        phi, theta, psi = euler_zyx_entries(r00, r10, r20, r21, r22, self._euler)
         cf, sf, ct, st = _trig(phi, theta, self.min_cos_theta)
         tt = st / ct
         # Θ̇ = B^-1 ω (4.5), Θ̈ = B^-1 (ω̇ - Ḃ Θ̇)
         dphi, dth, dpsi = cf * tt * w0 + sf * tt * w1 + w2, -sf * w0 + cf * w1, (cf * w0 + sf * w1) / ct
-        e0, e1, e2 = _minus_b_dot_times(a0, a1, a2, cf, sf, ct, st, dphi, dth, dpsi)
+        b0, b1, b2 = b_dot_times(cf, sf, ct, st, dphi, dth, dpsi)  # Ḃ Θ̇
+        e0, e1, e2 = a0 - b0, a1 - b1, a2 - b2
         self._euler = (phi, theta, psi)
         return LeaderMotion(np.array((x, y, z, phi, theta, psi)), np.array((vx, vy, vz, dphi, dth, dpsi)),
                             np.array((ax, ay, az, cf * tt * e0 + sf * tt * e1 + e2, -sf * e0 + cf * e1,
                                       (cf * e0 + sf * e1) / ct)))
 
 
-def _euler_zyx(r00: float, r10: float, r20: float, r21: float, r22: float,
-               previous) -> tuple[float, float, float]:
-    """:func:`arm_sim.euler.euler_zyx` from the five entries of R it needs (scalar math)."""
-    theta = math.atan2(-r20, math.hypot(r00, r10))
-    phi = math.atan2(r10, r00)
-    psi = math.atan2(r21, r22)
-    if previous is not None:
-        p0, _, p2 = previous
-        d = phi - p0
-        phi = p0 + d - _TWO_PI * math.ceil((d - math.pi) / _TWO_PI)
-        d = psi - p2
-        psi = p2 + d - _TWO_PI * math.ceil((d - math.pi) / _TWO_PI)
-    return phi, theta, psi
-
-
 def _trig(phi: float, theta: float, min_cos_theta: float) -> tuple[float, float, float, float]:
-    ct = math.cos(theta)
-    if abs(ct) < min_cos_theta:
-        raise EulerSingularityError(f'Euler representation singular: |cos(theta)| = {abs(ct):.2e} '
-                                    f'< {min_cos_theta:g}')
+    """cos φ, sin φ, cos θ (checked against the Euler singularity), sin θ."""
+    ct = checked_cos_theta(theta, min_cos_theta)
     return math.cos(phi), math.sin(phi), ct, math.sin(theta)
-
-
-def _minus_b_dot_times(w0: float, w1: float, w2: float, cf: float, sf: float, ct: float, st: float,
-                       dphi: float, dth: float, dpsi: float) -> tuple[float, float, float]:
-    """ω̇ - Ḃ(Θ, Θ̇) Θ̇ (B of 4.6)."""
-    return (w0 + cf * dphi * dth + (sf * ct * dphi + cf * st * dth) * dpsi,
-            w1 + sf * dphi * dth - (cf * ct * dphi - sf * st * dth) * dpsi,
-            w2 + ct * dth * dpsi)
-
-
-_TWO_PI = 2.0 * math.pi
 
 
 class HybridController:
@@ -255,7 +227,7 @@ class HybridController:
         (r00, r01, r02, px), (r10, r11, r12, py), (r20, r21, r22, pz), _ = \
             pin.updateFramePlacement(model, data, fid).homogeneous.tolist()
         b0, b1, b2, b3, b4, b5 = pin.getFrameClassicalAcceleration(model, data, fid, LWA).vector.tolist()  # J̇ q̇
-        phi, theta, psi = _euler_zyx(r00, r10, r20, r21, r22, self._euler)
+        phi, theta, psi = euler_zyx_entries(r00, r10, r20, r21, r22, self._euler)
         cf, sf, ct, st = _trig(phi, theta, self.config.min_cos_theta)
         tt = st / ct
         t = self._euler_map  # diag(I, B^-1): J_a = diag(I, B^-1) J (4.11); constant entries set once
@@ -263,7 +235,8 @@ class HybridController:
         ja = np.dot(t, jac)
         velocity = np.dot(ja, qd)  # Ẋ
         _, _, _, dphi, dth, dpsi = velocity.tolist()
-        e0, e1, e2 = _minus_b_dot_times(b3, b4, b5, cf, sf, ct, st, dphi, dth, dpsi)
+        c0, c1, c2 = b_dot_times(cf, sf, ct, st, dphi, dth, dpsi)  # Ḃ Θ̇
+        e0, e1, e2 = b3 - c0, b4 - c1, b5 - c2
         # J̇_a q̇ = [J̇_v q̇; B^-1 (J̇_ω q̇ - Ḃ Θ̇)]
         ja_dot_qdot = np.array((b0, b1, b2, cf * tt * e0 + sf * tt * e1 + e2, -sf * e0 + cf * e1,
                                 (cf * e0 + sf * e1) / ct))
@@ -271,9 +244,7 @@ class HybridController:
         l3, l4, l5 = l3 - phi, l4 - theta, l5 - psi
         pose = np.array((px, py, pz, phi, theta, psi))
         x_e = np.array((l0 - px, l1 - py, l2 - pz,  # 4.21, angles wrapped to (-π, π]
-                        l3 - _TWO_PI * math.ceil((l3 - math.pi) / _TWO_PI),
-                        l4 - _TWO_PI * math.ceil((l4 - math.pi) / _TWO_PI),
-                        l5 - _TWO_PI * math.ceil((l5 - math.pi) / _TWO_PI)))
+                        wrap_angle(l3), wrap_angle(l4), wrap_angle(l5)))
         if wrench_frame == 'sensor':  # F = -[R f_s; R m_s]
             f0, f1, f2, m0, m1, m2 = wrench.tolist()
             force = np.array((-(r00 * f0 + r01 * f1 + r02 * f2), -(r10 * f0 + r11 * f1 + r12 * f2),
@@ -305,4 +276,4 @@ class HybridController:
         if self._use_force:
             tau += np.dot(jac_t, force)
         self._euler = (phi, theta, psi)
-        return HybridOutput(tau, pose, velocity, x_e, xd_e, f_e, u, force, jacobian=jac)
+        return HybridOutput(tau, pose, velocity, x_e, xd_e, f_e, u, force)

@@ -31,7 +31,6 @@ from __future__ import annotations
 
 import time
 
-import numpy as np
 from arm_sim.loop_timing import CONTROLLER_FIELDS
 from arm_sim.model import ArmModel
 from arm_sim.plant import saturate
@@ -43,23 +42,19 @@ from arm_sim.ros_common import (
     FlushesLoopTiming,
     JointStateWriter,
     LoopTimingPublisher,
-    MessageError,
+    StateInput,
     declare_graph_node,
-    joint_state_vectors,
     latest_only,
     period_ns,
     require,
     run_node,
-    stamp_to_ns,
     step_time,
 )
-from arm_sim.validation import StepReference, step_of
+from arm_sim.validation import all_finite
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 from hybrid_leader.tracking import LeaderSetup, TrackingController, load_leader_setup
-
-MAX_LEAD_PERIODS = 10  # a state stamped further ahead of the newest accepted one is 'stamp_future'
 
 
 class LeaderNode(CountsDrops, FlushesLoopTiming, Node):
@@ -74,11 +69,9 @@ class LeaderNode(CountsDrops, FlushesLoopTiming, Node):
         self.period = scenario.control_period
         self.limits = scenario.robot.torque_limits
         self.controller = TrackingController(ArmModel(scenario.robot), scenario.trajectory, scenario.gains)
-        self._period_ns = period_ns(self.period)
-        self._reference = StepReference(self._period_ns, clock_mode == 'realtime')
         self._drops = DropCounter(self.get_logger())
+        self._states = StateInput(period_ns(self.period), clock_mode == 'realtime', self.joint_names, self._drops)
         self.saturated = 0
-        self.last_k = -1
         self._sub = self.create_subscription(JointState, 'joint_states', self._on_state,
                                              STATE_QOS if clock_mode == 'lockstep' else latest_only(STATE_QOS))
         self._timing = (LoopTimingPublisher(self, CONTROLLER_FIELDS, 'controller_loop_timing')
@@ -87,20 +80,20 @@ class LeaderNode(CountsDrops, FlushesLoopTiming, Node):
         self._pub = self.create_publisher(JointState, 'joint_command', COMMAND_QOS)  # last: see clock_node start-up
         self.get_logger().info(f'leader controller ready ({type(scenario.trajectory).__name__} reference)')
 
+    @property
+    def last_k(self) -> int:
+        """The last state answered (-1 before the first)."""
+        return self._states.last_k
+
     def _on_state(self, msg: JointState) -> None:
         start_ns = time.monotonic_ns()
-        try:
-            k = step_of(stamp_to_ns(msg.header.stamp), self._period_ns, 'joint_states', last=self.last_k,
-                        reference=self._reference.current(time.monotonic_ns()), max_lead=MAX_LEAD_PERIODS)
-            q, qd = joint_state_vectors(msg, self.joint_names, ('position', 'velocity'))
-        except MessageError as exc:
-            self._drops.exc(exc)
+        state = self._states.accept(msg)
+        if state is None:
             return
-        self._reference.observe(k, time.monotonic_ns())
-        self.last_k = k
+        k, q, qd = state
         tau, clipped = saturate(self.controller.compute(step_time(k, self.period), q, qd), self.limits)
         self.saturated += clipped
-        if not np.all(np.isfinite(tau)):
+        if not all_finite(tau):
             self._drops('non_finite', f'step {k}: the tracking law gave a non-finite torque; no command')
             return
         self._pub.publish(self._command.fill(msg.header.stamp, effort=tau))

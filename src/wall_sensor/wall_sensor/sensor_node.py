@@ -44,24 +44,19 @@ from arm_sim.ros_common import (
     DropCounter,
     FlushesLoopTiming,
     LoopTimingPublisher,
-    MessageError,
+    StateInput,
     declare_graph_node,
-    joint_state_vectors,
     latest_only,
     period_ns,
     require,
     run_node,
     set_wrench,
-    stamp_to_ns,
 )
-from arm_sim.validation import StepReference, step_of
 from geometry_msgs.msg import WrenchStamped
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 from wall_sensor.sensor import ForceTorqueSensor, SensorSetup, load_sensor_setup
-
-MAX_LEAD_PERIODS = 10  # a state stamped further ahead of the newest accepted one is 'stamp_future'
 
 
 class WallSensorNode(CountsDrops, FlushesLoopTiming, Node):
@@ -77,10 +72,8 @@ class WallSensorNode(CountsDrops, FlushesLoopTiming, Node):
         self.frame_id = scenario.sensor.frame_id
         self.sensor = ForceTorqueSensor(ArmModel(scenario.robot), Wall(scenario.wall), scenario.sensor,
                                         scenario.control_period)
-        self._period_ns = period_ns(self.period)
-        self._reference = StepReference(self._period_ns, clock_mode == 'realtime')
         self._drops = DropCounter(self.get_logger())
-        self.last_k = -1
+        self._states = StateInput(period_ns(self.period), clock_mode == 'realtime', self.joint_names, self._drops)
         self._out = WrenchStamped()
         self._out.header.frame_id = self.frame_id
         self._pub = self.create_publisher(WrenchStamped, 'wrench', SENSOR_QOS)
@@ -90,17 +83,17 @@ class WallSensorNode(CountsDrops, FlushesLoopTiming, Node):
                                              STATE_QOS if clock_mode == 'lockstep' else latest_only(STATE_QOS))
         self.get_logger().info(f'wrist sensor ready (frame {self.frame_id!r})')
 
+    @property
+    def last_k(self) -> int:
+        """The last state measured (-1 before the first)."""
+        return self._states.last_k
+
     def _on_state(self, msg: JointState) -> None:
         start_ns = time.monotonic_ns()
-        try:
-            k = step_of(stamp_to_ns(msg.header.stamp), self._period_ns, 'joint_states', last=self.last_k,
-                        reference=self._reference.current(time.monotonic_ns()), max_lead=MAX_LEAD_PERIODS)
-            q, qd = joint_state_vectors(msg, self.joint_names, ('position', 'velocity'))
-        except MessageError as exc:
-            self._drops.exc(exc)
+        state = self._states.accept(msg)
+        if state is None:
             return
-        self._reference.observe(k, time.monotonic_ns())
-        self.last_k = k
+        k, q, qd = state
         out = self._out  # reused (rclpy serializes on publish)
         out.header.stamp = msg.header.stamp
         set_wrench(out.wrench, self.sensor.measure(q, qd))
