@@ -14,9 +14,9 @@ import json
 import sys
 from pathlib import Path
 
-from hybrid_follower.analysis import compute_metrics, write_run_outputs
-from hybrid_follower.bag_analysis import BagAnalysisError, status_summary, timeseries_from_bag
-from hybrid_follower.scenario import load_scenario
+from hybrid_analysis.analysis import compute_metrics, write_run_outputs
+from hybrid_analysis.bag_analysis import BagAnalysisError, status_summary, timeseries_from_bag
+from hybrid_bringup.scenario import load_scenario
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -26,8 +26,8 @@ os.environ.setdefault('MPLBACKEND', 'Agg')
 
 import numpy as np
 import pinocchio as pin
-from hybrid_follower.headless import HeadlessSimulation
-from hybrid_follower.scenario import load_scenario
+from hybrid_bringup.headless import HeadlessSimulation
+from hybrid_bringup.scenario import load_scenario
 
 
 def interleaved_timing(fns: dict[str, object], repeats: int, rounds: int = 30,
@@ -156,7 +156,7 @@ def bench_headless(duration: float) -> dict[str, float]:
 
 
 def bench_graph(duration: float, followers: int) -> dict[str, float]:
-    from hybrid_follower.graph_runner import run_graph
+    from hybrid_analysis.pipeline import run_graph
     sc = load_scenario('circle_step').with_duration(duration)
     with tempfile.TemporaryDirectory() as tmp:
         m = run_graph(sc, Path(tmp) / 'run', mode='lockstep', plots=False, followers=followers)
@@ -177,7 +177,7 @@ def steal_seconds() -> float:
 
 def missed_during_stalls(rows: dict, stalls: list[list[float]], period: float) -> int:
     """Missed cycles (period > 1.5 T) whose gap overlaps a machine stall the probe saw too."""
-    from arm_sim.loop_timing import MISSED_FACTOR
+    from hybrid_common.loop_timing import MISSED_FACTOR
     count = 0
     for fields, data in rows.values():
         wake, gap = data[:, fields.index('wake_s')], data[:, fields.index('period_s')]
@@ -189,7 +189,7 @@ def missed_during_stalls(rows: dict, stalls: list[list[float]], period: float) -
 
 def bench_realtime(seconds: float, followers: int, rt_priority: int) -> dict[str, object]:
     """Realtime graph on the wall clock: each node's period jitter, state -> command latency, missed
-    cycles and late commands, as the nodes measured them (``arm_sim.loop_timing``).
+    cycles and late commands, as the nodes measured them (``hybrid_common.loop_timing``).
 
     Side by side, ``scripts/stall_probe.py`` (a bare 1 kHz sleep loop at the nodes' priority) records
     machine-wide stalls; ``missed_in_machine_stalls`` counts the missed cycles that fall into one
@@ -197,8 +197,9 @@ def bench_realtime(seconds: float, followers: int, rt_priority: int) -> dict[str
     took during the run. A run that fails (e.g. a plant diverging when latency destabilises the
     contact) is reported as such with the reason, not as a crash of the benchmark.
     """
-    from hybrid_follower.bag_analysis import BagAnalysisError, loop_timing_rows
-    from hybrid_follower.graph_runner import GraphRunError, run_graph
+    from hybrid_analysis.bag_analysis import BagAnalysisError, loop_timing_rows
+    from hybrid_analysis.pipeline import run_graph
+    from hybrid_bringup.graph_runner import GraphRunError
     sc = load_scenario(REALTIME_SCENARIO).with_duration(seconds)
     steal0 = steal_seconds()
     with tempfile.TemporaryDirectory() as tmp:

@@ -20,7 +20,7 @@ difference instead of measured; wall friction mu = 0.3 (sd); a leader lagging it
 (leader gains / 4 and its own controller model 20 % light: with an exact model and acceleration
 feed-forward a computed-torque leader would track perfectly whatever its gains).
 
---mode lockstep runs each case through the ROS node graph (hybrid_follower.graph_runner.run_graph)
+--mode lockstep runs each case through the ROS node graph (hybrid_analysis.pipeline.run_graph)
 where that is possible: only when the follower node builds its law with make_controller() (else
 only hybrid_thesis/position), and not for the headless-only perturbations (model mismatch,
 estimated acceleration) - those are reported as not available.
@@ -48,16 +48,16 @@ os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 os.environ.setdefault('MPLBACKEND', 'Agg')
 
 import numpy as np
-from arm_sim.config import ConfigError
 from arm_sim.euler import EulerSingularityError, wrap_angle
 from arm_sim.ik import UnreachablePoseError
 from arm_sim.model import ArmModel
 from arm_sim.plant import PlantDivergedError
-from hybrid_follower.analysis import COL, STEP_EXCLUSION_S, compute_metrics
-from hybrid_follower.controllers import CONTROLLERS_FILE, controller_parameters
-from hybrid_follower.headless import HeadlessSimulation
+from hybrid_analysis.analysis import COL, STEP_EXCLUSION_S, compute_metrics
+from hybrid_bringup.headless import HeadlessSimulation
+from hybrid_bringup.scenario import Scenario, load_scenario, scenario_from_dict
+from hybrid_common.config import ConfigError
+from hybrid_follower.controllers import controller_parameters, controllers_file
 from hybrid_follower.hybrid import ALL_CONTROLLERS
-from hybrid_follower.scenario import Scenario, load_scenario, scenario_from_dict
 from hybrid_leader.tracking import TrackingController
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -333,8 +333,8 @@ def simulate(case_name: str, controller: str, duration: float | None, mode: str,
             if controller not in ('hybrid_thesis', 'position') and not _follower_node_uses_factory():
                 return {**record, 'status': 'not_available',
                         'reason': 'follower node does not build comparison laws (no make_controller) yet'}
-            from hybrid_follower.analysis import read_timeseries_csv
-            from hybrid_follower.graph_runner import run_graph
+            from hybrid_analysis.analysis import read_timeseries_csv
+            from hybrid_analysis.pipeline import run_graph
             out = Path(work_dir) / f'{case.name}-{controller}'
             run_graph(scenario, out, mode=mode, plots=False)
             ts = read_timeseries_csv(out / 'timeseries.csv')
@@ -789,7 +789,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.mode == 'lockstep' and args.jobs > 1:
         print('note: lockstep runs one graph at a time (--jobs ignored)', file=sys.stderr)
     print(f'{len(cases)} cases x {len(controllers)} controllers = {len(cases) * len(controllers)} runs '
-          f'({args.mode}); cache {args.cache}; gains {CONTROLLERS_FILE}', file=sys.stderr)
+          f'({args.mode}); cache {args.cache}; gains {controllers_file()}', file=sys.stderr)
     records = run_matrix(cases, controllers, duration, args.mode, args.cache, max(1, args.jobs), args.force)
     out = args.out or (ROOT / 'runs' / 'compare-quick' if args.quick else ROOT / 'report')
     report = write_report(records, cases, controllers, out, raw, args.quick, duration, args.mode)

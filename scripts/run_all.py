@@ -15,20 +15,18 @@ import json
 import os
 import shutil
 import sys
-import time
 from datetime import datetime
 from pathlib import Path
 
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 os.environ.setdefault('MPLBACKEND', 'Agg')
 
-from arm_sim.config import ConfigError
 from arm_sim.ik import UnreachablePoseError
 from arm_sim.plant import PlantDivergedError
-from hybrid_follower.analysis import compute_metrics, write_run_outputs
-from hybrid_follower.graph_runner import GraphRunError
-from hybrid_follower.headless import HeadlessSimulation
-from hybrid_follower.scenario import Scenario, load_scenario, scenario_names
+from hybrid_analysis.pipeline import run_headless
+from hybrid_bringup.graph_runner import GraphRunError
+from hybrid_bringup.scenario import load_scenario, scenario_names
+from hybrid_common.config import ConfigError
 
 ROOT = Path(__file__).resolve().parents[1]
 MODES = ('lockstep', 'realtime', 'headless')
@@ -89,16 +87,6 @@ def check_writable(folder: Path, needed_bytes: int = 0) -> None:
                              f'{needed_bytes / 1e6:.1f} MB (bag and logs); free space or choose another --out')
 
 
-def run_headless(scenario: Scenario, out_dir: Path, plots: bool) -> dict:
-    t0 = time.perf_counter()
-    sim = HeadlessSimulation(scenario)
-    ts = sim.run()
-    wall = time.perf_counter() - t0
-    metrics = compute_metrics(ts, scenario, mode='headless', wall_time_s=wall, saturated_steps=sim.saturated_steps)
-    write_run_outputs(ts, scenario, out_dir, metrics, plots=plots)
-    return metrics
-
-
 def run_one(name: str, mode: str, duration: float | None, out_dir: Path, plots: bool, followers: int = 1,
             domain_id: int | None = None, rt_priority: int = 0) -> dict:
     scenario = load_scenario(name)
@@ -107,15 +95,15 @@ def run_one(name: str, mode: str, duration: float | None, out_dir: Path, plots: 
     if mode == 'headless':
         check_writable(out_dir)
     else:
-        from hybrid_follower.graph_runner import estimate_bag_bytes
+        from hybrid_bringup.graph_runner import estimate_bag_bytes
         check_writable(out_dir, estimate_bag_bytes(scenario.steps, max(followers, 1)))
     if mode != 'headless' and (out_dir / 'bag').exists():
         raise ConfigError(f'{out_dir / "bag"} exists already: choose another --out folder')
     if mode == 'headless':
         return run_headless(scenario, out_dir, plots)
     from arm_sim.model import ArmModel
-    from hybrid_follower.graph_runner import run_graph  # the multi-process node graph
-    from hybrid_follower.headless import initial_states
+    from hybrid_analysis.pipeline import run_graph  # the multi-process node graph
+    from hybrid_bringup.headless import initial_states
     initial_states(ArmModel(scenario.robot), scenario)  # an unreachable X(0) fails here, before any process starts
     if followers < 1:
         raise ConfigError(f'--followers: expected an integer >= 1, got {followers}')
@@ -164,8 +152,8 @@ def main(argv: list[str] | None = None) -> int:
         parent = args.out or ROOT / 'runs' / f'all-{stamp}'
         (parent / 'summary.json').write_text(json.dumps(results, indent=2) + '\n')
         print(f'summary: {parent / "summary.json"}')
-        from hybrid_follower.report import REPORT_DIR, write_report
-        report_dir = args.report or (REPORT_DIR if args.mode == 'lockstep' else parent / 'report')
+        from hybrid_analysis.report import write_report
+        report_dir = args.report or (ROOT / 'report' if args.mode == 'lockstep' else parent / 'report')
         print(f'report: {write_report(parent, report_dir)}')
     if failed:
         print(f'failed: {", ".join(failed)}', file=sys.stderr)

@@ -5,10 +5,10 @@ import math
 
 import pytest
 import yaml
-from arm_sim.config import ConfigError, as_float, as_int, as_positive, as_vector, deep_merge, load_yaml
 from arm_sim.robot_config import RobotConfig
 from conftest import ROBOT_YAML
-from hybrid_follower.scenario import load_scenario, scenario_from_dict
+from hybrid_bringup.scenario import load_scenario, scenario_from_dict
+from hybrid_common.config import ConfigError, as_float, as_int, as_positive, as_vector, deep_merge, load_yaml
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 

@@ -6,12 +6,12 @@ import re
 import numpy as np
 import pytest
 import yaml
-from arm_sim.config import ConfigError
 from arm_sim.ik import UnreachablePoseError, solve_ik
 from arm_sim.robot_config import RobotConfig
 from conftest import ROBOT_YAML
-from hybrid_follower.headless import HeadlessSimulation
-from hybrid_follower.scenario import load_scenario, scenario_from_dict
+from hybrid_bringup.headless import HeadlessSimulation
+from hybrid_bringup.scenario import load_scenario, scenario_from_dict
+from hybrid_common.config import ConfigError
 
 
 @pytest.fixture

@@ -5,8 +5,8 @@ import copy
 import numpy as np
 import pytest
 from arm_sim.contact import repulsive_distance_for_force
-from hybrid_follower.headless import TIMESERIES_COLUMNS, HeadlessSimulation
-from hybrid_follower.scenario import load_scenario, scenario_from_dict
+from hybrid_bringup.headless import TIMESERIES_COLUMNS, HeadlessSimulation
+from hybrid_bringup.scenario import load_scenario, scenario_from_dict
 
 COL = {n: i for i, n in enumerate(TIMESERIES_COLUMNS)}
 

@@ -18,26 +18,26 @@ import sys
 
 import numpy as np
 import pytest
-from arm_sim.config import ConfigError
 from arm_sim.contact import repulsive_force
 from arm_sim.ik import solve_ik
 from arm_sim.model import ArmModel
 from arm_sim.plant import PlantDivergedError
 from conftest import ROOT
-from hybrid_follower.analysis import COL
+from hybrid_analysis.analysis import COL
+from hybrid_analysis.stability import mobility_along_normal
+from hybrid_bringup.headless import HeadlessSimulation
+from hybrid_bringup.scenario import load_scenario, scenario_from_dict
+from hybrid_common.config import ConfigError
 from hybrid_follower.controllers import (
-    CONTROLLERS_FILE,
     LAWS,
     BoundedIntegrator,
     controller_parameters,
+    controllers_file,
     make_controller,
     tuning_inputs,
     tuning_rule,
 )
-from hybrid_follower.headless import HeadlessSimulation
 from hybrid_follower.hybrid import ALL_CONTROLLERS, HybridController, LeaderMotion
-from hybrid_follower.scenario import load_scenario, scenario_from_dict
-from hybrid_follower.stability import mobility_along_normal
 
 Q_CONTACT = np.array([3.14159265, -2.7369, 0.8489, 3.14159265, 2.8244, -1.5708])
 
@@ -126,7 +126,7 @@ def test_yaml_gains_follow_the_stated_tuning_rule():
     assert rule['wall_stiffness'] == pytest.approx(k0, rel=1e-6)
     assert rule['omega_f2'] == pytest.approx(w * sc.follower.control.gains.K_fp[1] * k0, rel=1e-6)
     # the numbers the file's comments quote are the rule's (they went stale once when the wall changed)
-    text = CONTROLLERS_FILE.read_text()
+    text = controllers_file().read_text()
     quoted = re.search(r'results of the rule, for reference: X_c = \[0, ([0-9.]+), 1, 0, 0, -pi\], w = ([0-9.]+) 1/kg,'
                        r'\s*#\s*k0 = ([0-9.]+) N/m, omega_f\^2 = ([0-9.]+) s\^-2, M = ([0-9.]+) kg', text)
     assert quoted, 'controllers.yaml: the "results of the rule" comment is missing or reworded'

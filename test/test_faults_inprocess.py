@@ -22,7 +22,10 @@ from arm_sim.clock_node import LockstepClock
 from arm_sim.contact import Wall
 from arm_sim.model import ArmModel
 from arm_sim.plant_node import PlantNode
-from arm_sim.ros_common import (
+from geometry_msgs.msg import WrenchStamped
+from hybrid_bringup.headless import TIMESERIES_COLUMNS, HeadlessSimulation
+from hybrid_bringup.scenario import load_scenario
+from hybrid_common.ros_common import (
     COMMAND_QOS,
     SENSOR_QOS,
     STATE_QOS,
@@ -33,12 +36,9 @@ from arm_sim.ros_common import (
     stamp_from_ns,
     step_index,
 )
-from arm_sim.validation import DROP_REASONS
-from geometry_msgs.msg import WrenchStamped
+from hybrid_common.validation import DROP_REASONS
 from hybrid_follower.follower_node import FollowerNode
-from hybrid_follower.headless import TIMESERIES_COLUMNS, HeadlessSimulation
 from hybrid_follower.safety import FLAG, MODE_FAULT, MODE_HYBRID, MODE_SAFE, STATUS_INDEX
-from hybrid_follower.scenario import load_scenario
 from hybrid_leader.leader_node import LeaderNode
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter

@@ -198,7 +198,7 @@ def test_recorder_write_error_is_a_clean_failure(tmp_path):
     import errno
 
     import rclpy
-    from hybrid_follower.recorder import BagRecorder, graph_topics
+    from hybrid_bringup.recorder import BagRecorder, graph_topics
     ctx = rclpy.Context()
     rclpy.init(context=ctx)
     try:

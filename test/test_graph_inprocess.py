@@ -22,11 +22,11 @@ import pytest
 import rclpy
 from arm_sim.clock_node import LockstepClock
 from arm_sim.plant_node import PlantNode
-from arm_sim.ros_common import COMMAND_QOS, STATE_QOS, STATUS_QOS, TARGET_QOS, ParameterError, step_index
 from geometry_msgs.msg import WrenchStamped
+from hybrid_bringup.headless import TIMESERIES_COLUMNS, HeadlessSimulation
+from hybrid_bringup.scenario import load_scenario, resolve_scenario_path
+from hybrid_common.ros_common import COMMAND_QOS, STATE_QOS, STATUS_QOS, TARGET_QOS, ParameterError, step_index
 from hybrid_follower.follower_node import STATUS_LAYOUT, FollowerNode
-from hybrid_follower.headless import TIMESERIES_COLUMNS, HeadlessSimulation
-from hybrid_follower.scenario import load_scenario, resolve_scenario_path
 from hybrid_leader.leader_node import LeaderNode
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node

@@ -6,9 +6,9 @@ import sys
 
 import numpy as np
 from conftest import ROOT
-from hybrid_follower.analysis import read_timeseries_csv
-from hybrid_follower.headless import HeadlessSimulation
-from hybrid_follower.scenario import load_scenario
+from hybrid_analysis.analysis import read_timeseries_csv
+from hybrid_bringup.headless import HeadlessSimulation
+from hybrid_bringup.scenario import load_scenario
 from rosbags.rosbag2 import Reader
 
 DURATION = 2.0

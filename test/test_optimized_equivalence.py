@@ -12,10 +12,10 @@ circle_step, const_sine, position_exact, position_wall_farther).
 import numpy as np
 import pytest
 from arm_sim.model import ArmModel
-from hybrid_follower.headless import TIMESERIES_COLUMNS, HeadlessSimulation
+from hybrid_bringup.headless import TIMESERIES_COLUMNS, HeadlessSimulation
+from hybrid_bringup.scenario import load_scenario
 from hybrid_follower.hybrid import HybridController, LeaderObserver
 from hybrid_follower.reference import ReferenceHybrid, ReferenceObserver
-from hybrid_follower.scenario import load_scenario
 
 COL = {n: i for i, n in enumerate(TIMESERIES_COLUMNS)}
 

@@ -1,11 +1,12 @@
-"""The four ament_python packages: imports match the package.xml dependencies, and there is no cycle."""
+"""The ament_python packages: imports match the package.xml dependencies, and there is no cycle."""
 
 import ast
 import xml.etree.ElementTree as ET
 
 from conftest import ROOT
 
-PACKAGES = ('arm_sim', 'wall_sensor', 'hybrid_leader', 'hybrid_follower')
+PACKAGES = ('hybrid_common', 'arm_sim', 'wall_sensor', 'hybrid_leader', 'hybrid_follower', 'hybrid_bringup',
+            'hybrid_analysis')
 
 
 def imported_packages(pkg):
@@ -34,7 +35,8 @@ def test_every_cross_package_import_is_declared_in_package_xml():
 
 def test_package_graph_is_acyclic():
     graph = {pkg: imported_packages(pkg) for pkg in PACKAGES}
-    assert graph['arm_sim'] == set()
+    assert graph['hybrid_common'] == set()
+    assert graph['arm_sim'] == {'hybrid_common'}
     visiting, done = set(), set()
 
     def visit(p, path):

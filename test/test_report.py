@@ -2,10 +2,10 @@
 
 import json
 
-from hybrid_follower.analysis import compute_metrics, write_run_outputs
-from hybrid_follower.headless import HeadlessSimulation
-from hybrid_follower.report import check_scenario, write_report
-from hybrid_follower.scenario import load_scenario
+from hybrid_analysis.analysis import compute_metrics, write_run_outputs
+from hybrid_analysis.report import check_scenario, write_report
+from hybrid_bringup.headless import HeadlessSimulation
+from hybrid_bringup.scenario import load_scenario
 
 
 def run(name, folder, duration=7.0):

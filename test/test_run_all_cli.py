@@ -30,8 +30,8 @@ def test_headless_run_writes_metrics_timeseries_and_plots(tmp_path):
     assert lines[0].startswith('t,q1,q2')
     assert (out / 'plots' / 'errors_force.png').stat().st_size > 10_000
     assert (out / 'scenario.yaml').exists()
-    from hybrid_follower.analysis import compute_metrics, read_timeseries_csv
-    from hybrid_follower.scenario import load_scenario
+    from hybrid_analysis.analysis import compute_metrics, read_timeseries_csv
+    from hybrid_bringup.scenario import load_scenario
     again = compute_metrics(read_timeseries_csv(out / 'timeseries.csv'), load_scenario('const_step').with_duration(6),
                             mode='headless', wall_time_s=metrics['wall_time_s'])
     for key in ('rms_position_error_m', 'force_error_rms_N', 'peak_force_N', 'first_contact_time_s'):

@@ -7,7 +7,8 @@ import pytest
 from arm_sim.hold import joint_hold_torque
 from arm_sim.ik import solve_ik
 from arm_sim.model import ArmModel
-from hybrid_follower.headless import TIMESERIES_COLUMNS, HeadlessSimulation
+from hybrid_bringup.headless import TIMESERIES_COLUMNS, HeadlessSimulation
+from hybrid_bringup.scenario import load_scenario
 from hybrid_follower.hybrid import HybridController, LeaderObserver
 from hybrid_follower.safety import (
     FLAG,
@@ -22,7 +23,6 @@ from hybrid_follower.safety import (
     flag_names,
     safety_params_from,
 )
-from hybrid_follower.scenario import load_scenario
 from wall_sensor.sensor import ForceTorqueSensor, world_to_sensor
 
 COL = {n: i for i, n in enumerate(TIMESERIES_COLUMNS)}

@@ -12,9 +12,9 @@ Thresholds (stated once here):
 
 import numpy as np
 import pytest
-from hybrid_follower.analysis import COL, compute_metrics
-from hybrid_follower.headless import HeadlessSimulation
-from hybrid_follower.scenario import load_scenario, scenario_names
+from hybrid_analysis.analysis import COL, compute_metrics
+from hybrid_bringup.headless import HeadlessSimulation
+from hybrid_bringup.scenario import load_scenario, scenario_names
 
 ALL = ['const_step', 'const_ramp', 'const_sine', 'circle_step', 'circle_ramp', 'circle_sine',
        'circle_zero_force', 'position_exact', 'position_wall_closer', 'position_wall_farther']

@@ -1,8 +1,8 @@
-"""The force-axis stability tool (hybrid_follower.stability) set against the headless simulation.
+"""The force-axis stability tool (hybrid_analysis.stability) set against the headless simulation.
 
 One algorithm against another: the tool's linear (continuous, exact-ZOH sampled, delayed) models of
 ÿ + K_fd ẏ = w K_fp (F_d - F) are checked against the full 6-DOF pinocchio/RK4 loop of
-hybrid_follower.headless, which knows nothing about them. Thresholds (stated per test):
+hybrid_bringup.headless, which knows nothing about them. Thresholds (stated per test):
 
 (a) boundary: k = 0.5 k_max converges (|F - F_d| < 0.05 N over the last second, no contact loss after
     1.5 s), k = 2 k_max bounces (contact lost in >= 20 % of the last second's samples); the DESIGN
@@ -31,10 +31,11 @@ import sys
 import numpy as np
 import pytest
 import yaml
-from hybrid_follower.headless import TIMESERIES_COLUMNS, HeadlessSimulation
-from hybrid_follower.scenario import SCENARIO_DIR, load_scenario, scenario_from_dict, scenario_names
+from hybrid_bringup.headless import TIMESERIES_COLUMNS, HeadlessSimulation
+from hybrid_bringup.scenario import load_scenario, scenario_from_dict, scenario_names
+from hybrid_common.resources import scenario_dir
 
-from hybrid_follower import stability as st
+from hybrid_analysis import stability as st
 
 COL = {n: i for i, n in enumerate(TIMESERIES_COLUMNS)}
 LEADER_GUESS = [3.14, -2.74, 0.91, 3.14, 2.89, -1.57]
@@ -174,7 +175,7 @@ def test_repulsive_linearisation_numbers():
 def test_default_eta_is_the_shipped_config():
     """The tool's default η (CLI --eta, ContactSpec) is the one config/scenarios/_common.yaml ships, and every
     repulsive scenario uses it."""
-    common = yaml.safe_load((SCENARIO_DIR / '_common.yaml').read_text())
+    common = yaml.safe_load((scenario_dir() / '_common.yaml').read_text())
     assert float(common['wall']['repulsive']['eta']) == st.DEFAULT_ETA
     assert st.ContactSpec('repulsive').eta == st.DEFAULT_ETA
     repulsive = [n for n in scenario_names() if load_scenario(n).wall.model == 'repulsive']
@@ -427,7 +428,7 @@ def test_slow_variation_along_the_circle():
 # ---------------------------------------------------------------------------------------------
 def _cli(*args):
     env = {**os.environ, 'MPLBACKEND': 'Agg'}
-    return subprocess.run([sys.executable, '-m', 'hybrid_follower.stability', *args], capture_output=True, text=True,
+    return subprocess.run([sys.executable, '-m', 'hybrid_analysis.stability', *args], capture_output=True, text=True,
                           env=env, timeout=60)
 
 

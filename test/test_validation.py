@@ -1,10 +1,10 @@
-"""The message validators (arm_sim.validation): unit cases and hypothesis fuzzing. No rclpy."""
+"""The message validators (hybrid_common.validation): unit cases and hypothesis fuzzing. No rclpy."""
 
 import math
 
 import numpy as np
 import pytest
-from arm_sim.validation import (
+from hybrid_common.validation import (
     DROP_REASONS,
     MessageError,
     StepReference,

@@ -3,26 +3,22 @@
 <package format="3">
   <name>hybrid_follower</name>
   <version>0.1.0</version>
-  <description>Hybrid force/motion synchronization controller (thesis eq. 4.29-4.32), the laws it is compared with, scenarios, headless simulator and analysis.</description>
+  <description>Hybrid force/motion synchronization controller (thesis eq. 4.29-4.32), the laws it is compared with, the safety layer and the follower node.</description>
   <maintainer email="robotics@example.com">Hybrid control team</maintainer>
   <license>Apache-2.0</license>
 
+  <exec_depend>hybrid_common</exec_depend>
   <exec_depend>arm_sim</exec_depend>
   <exec_depend>wall_sensor</exec_depend>
-  <exec_depend>hybrid_leader</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
-  <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>trajectory_msgs</exec_depend>
-  <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>builtin_interfaces</exec_depend>
-  <exec_depend>python3-pil</exec_depend>
-  <!-- rosbags (MCAP bag writing/reading) comes from pip: requirements.lock -->
 
   <test_depend>python3-pytest</test_depend>
 

@@ -15,12 +15,11 @@ setup(
     maintainer='Hybrid control team',
     maintainer_email='robotics@example.com',
     description=('Hybrid force/motion synchronization controller (thesis eq. 4.29-4.32), the laws it is '
-                 'compared with, scenarios, headless simulator and analysis.'),
+                 'compared with, the safety layer and the follower node.'),
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
             'follower_node = hybrid_follower.follower_node:main',
-            'stability = hybrid_follower.stability:main',
         ],
     },
 )

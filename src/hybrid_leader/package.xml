@@ -7,6 +7,7 @@
   <maintainer email="robotics@example.com">Hybrid control team</maintainer>
   <license>Apache-2.0</license>
 
+  <exec_depend>hybrid_common</exec_depend>
   <exec_depend>arm_sim</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>rclpy</exec_depend>

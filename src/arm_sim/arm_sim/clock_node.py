@@ -37,12 +37,7 @@ from __future__ import annotations
 
 import time
 
-from rclpy.duration import Duration
-from rclpy.node import Node
-from rosgraph_msgs.msg import Clock
-from sensor_msgs.msg import JointState
-
-from arm_sim.ros_common import (
+from hybrid_common.ros_common import (
     CLOCK_QOS,
     CLOCK_TOPIC,
     COMMAND_QOS,
@@ -55,6 +50,10 @@ from arm_sim.ros_common import (
     step_index,
     step_stamp,
 )
+from rclpy.duration import Duration
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
 
 POLL_PERIOD_S = 0.02  # start-up polling and watchdog, wall clock
 REANNOUNCE_AFTER_S = 0.2  # repeat the current clock when no step has completed for this long

@@ -21,8 +21,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-
-from arm_sim.config import (
+from hybrid_common.config import (
     ConfigError,
     as_float,
     as_mapping,

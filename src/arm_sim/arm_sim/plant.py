@@ -10,12 +10,12 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from hybrid_common.config import ConfigError, as_int, as_mapping, check_keys, choice
+from hybrid_common.validation import all_finite
 
-from arm_sim.config import ConfigError, as_int, as_mapping, check_keys, choice
 from arm_sim.contact import Wall
 from arm_sim.model import ArmModel
 from arm_sim.robot_config import N_JOINTS
-from arm_sim.validation import all_finite
 
 INTEGRATORS = ('rk4',)
 

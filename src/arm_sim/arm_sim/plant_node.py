@@ -33,7 +33,7 @@ Topics (relative, i.e. in the node's namespace)
     sub ``/clock``           rosgraph_msgs/Clock (lockstep only)
     pub ``plant_loop_timing`` realtime only: std_msgs/Float64MultiArray, per tick the step, the time
                              since the previous tick, the lateness behind the ideal schedule and the
-                             state -> command latency (:mod:`arm_sim.loop_timing`), about once a second
+                             state -> command latency (:mod:`hybrid_common.loop_timing`), about once a second
 
 Lockstep protocol (deterministic; the coordinator is :mod:`arm_sim.clock_node`)
     The plant holds its state at step k (t_k = k T, stamps are exact integer nanoseconds).
@@ -47,7 +47,7 @@ Lockstep protocol (deterministic; the coordinator is :mod:`arm_sim.clock_node`)
     A command whose stamp is not the current step (reason ``stamp_backwards`` / ``stamp_future``), or
     that is malformed (not 6 finite efforts, joint names that are not a permutation of this arm's;
     reordered names are reordered), is dropped and counted per reason (``dropped``,
-    ``dropped_by_reason``, reasons of ``arm_sim.validation``; warnings throttled per reason); it
+    ``dropped_by_reason``, reasons of ``hybrid_common.validation``; warnings throttled per reason); it
     never moves the plant.
     The sequence of torques a plant integrates is therefore exactly the commanded sequence, whatever
     the message interleaving, which is what makes the graph bit-identical to the headless loop.
@@ -83,18 +83,8 @@ import time
 
 import numpy as np
 from builtin_interfaces.msg import Duration
-from rclpy.node import Node
-from rosgraph_msgs.msg import Clock
-from sensor_msgs.msg import JointState
-from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
-
-from arm_sim.contact import Wall
-from arm_sim.hold import joint_hold_torque
-from arm_sim.loop_timing import PLANT_FIELDS
-from arm_sim.model import ArmModel
-from arm_sim.plant import ArmPlant
-from arm_sim.robot_config import N_JOINTS
-from arm_sim.ros_common import (
+from hybrid_common.loop_timing import PLANT_FIELDS
+from hybrid_common.ros_common import (
     CLOCK_READER_QOS,
     CLOCK_TOPIC,
     COMMAND_QOS,
@@ -115,6 +105,16 @@ from arm_sim.ros_common import (
     step_index,
     step_stamp,
 )
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+from arm_sim.contact import Wall
+from arm_sim.hold import joint_hold_torque
+from arm_sim.model import ArmModel
+from arm_sim.plant import ArmPlant
+from arm_sim.robot_config import N_JOINTS
 from arm_sim.world import WorldSpec, initial_states, load_world
 
 ARMS = ('leader', 'follower')

@@ -7,8 +7,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-
-from arm_sim.config import (
+from hybrid_common.config import (
     ConfigError,
     as_float,
     as_mapping,

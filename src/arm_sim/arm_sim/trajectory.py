@@ -10,8 +10,7 @@ from dataclasses import dataclass
 from typing import Any, Protocol
 
 import numpy as np
-
-from arm_sim.config import ConfigError, as_float, as_mapping, as_vector, check_keys, choice
+from hybrid_common.config import ConfigError, as_float, as_mapping, as_vector, check_keys, choice
 
 TRAJECTORY_TYPES = ('constant', 'circle')
 _AXES = {'x': 0, 'y': 1, 'z': 2}

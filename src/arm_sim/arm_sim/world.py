@@ -2,23 +2,24 @@
 
 ``arm_sim`` (the plants), ``wall_sensor`` and ``hybrid_leader`` depend only on this module, never
 on ``hybrid_follower``: the package graph stays acyclic (DESIGN section 2). ``hybrid_follower``'s
-:mod:`~hybrid_follower.scenario` builds the full, fully validated :class:`Scenario` on top of it.
+:mod:`~hybrid_bringup.scenario` builds the full, fully validated :class:`Scenario` on top of it.
 
 Scenario files: ``config/scenarios/*.yaml`` (or any path). ``extends: FILE`` (relative to the file)
 deep-merges the named base first; ``robot_file`` is resolved relative to the file that names it.
-The folder can be moved with the environment variable ``HYBRID_CONFIG_DIR``.
+The folder is found by :func:`hybrid_common.resources.config_dir` (installed share data, the source
+tree, or ``HYBRID_CONFIG_DIR``).
 """
 
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from hybrid_common.config import ConfigError, as_mapping, as_positive, as_vector, check_keys, deep_merge, load_yaml
+from hybrid_common.resources import scenario_dir
 
-from arm_sim.config import ConfigError, as_mapping, as_positive, as_vector, check_keys, deep_merge, load_yaml
 from arm_sim.contact import WallConfig
 from arm_sim.euler import euler_zyx, rotation_zyx
 from arm_sim.ik import solve_ik
@@ -28,8 +29,6 @@ from arm_sim.robot_config import RobotConfig
 from arm_sim.task_space import RigidTransform, damped_solve, task_state
 from arm_sim.trajectory import Circle, ConstantPose, trajectory_from_dict
 
-CONFIG_DIR = Path(os.environ.get('HYBRID_CONFIG_DIR', Path(__file__).resolve().parents[3] / 'config'))
-SCENARIO_DIR = CONFIG_DIR / 'scenarios'
 LEADER_STARTS = ('on_trajectory', 'follower_initial_pose')
 MIN_PERIOD_S, MAX_PERIOD_S = 1e-4, 1.0  # control periods the integrators and nodes are meant for
 MAX_DURATION_S = 1e5  # about a day of simulated time: beyond it step counts stop being sensible
@@ -42,7 +41,7 @@ def resolve_scenario_path(name_or_path: str | Path) -> Path:
         if not path.is_file():
             raise ConfigError(f'scenario file {path} does not exist')
         return path
-    candidate = SCENARIO_DIR / f'{name_or_path}.yaml'
+    candidate = scenario_dir() / f'{name_or_path}.yaml'
     if not candidate.is_file():
         raise ConfigError(f'unknown scenario {str(name_or_path)!r}: choose one of {scenario_names()} '
                           'or give a file path')
@@ -50,7 +49,7 @@ def resolve_scenario_path(name_or_path: str | Path) -> Path:
 
 
 def scenario_names() -> list[str]:
-    return sorted(p.stem for p in SCENARIO_DIR.glob('*.yaml') if not p.stem.startswith('_'))
+    return sorted(p.stem for p in scenario_dir().glob('*.yaml') if not p.stem.startswith('_'))
 
 
 def _file_path(base: Path, name: Any, key: str) -> Path:
@@ -131,13 +130,14 @@ class WorldSpec:
         return int(round(self.duration / self.control_period))
 
     @classmethod
-    def from_source(cls, data: dict[str, Any], base_dir: Path = SCENARIO_DIR) -> WorldSpec:
+    def from_source(cls, data: dict[str, Any], base_dir: Path | None = None) -> WorldSpec:
         data = as_mapping(data, 'scenario')
         for required in ('duration_s', 'control_period_s', 'robot_file', 'initial_pose', 'initial_guess',
                          'leader', 'wall'):
             if required not in data:
                 raise ConfigError(f'scenario.{required}: missing required key')
-        robot_file = _file_path(Path(base_dir), data['robot_file'], 'robot_file')
+        base = scenario_dir() if base_dir is None else Path(base_dir)
+        robot_file = _file_path(base, data['robot_file'], 'robot_file')
         duration = as_positive(data['duration_s'], 'duration_s')
         period = as_positive(data['control_period_s'], 'control_period_s')
         if not MIN_PERIOD_S <= period <= MAX_PERIOD_S:

@@ -32,7 +32,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from arm_sim.config import ConfigError, as_mapping, as_positive, as_vector, check_keys, load_yaml
 from arm_sim.contact import WallConfig, repulsive_distance_for_force, repulsive_stiffness
 from arm_sim.ik import UnreachablePoseError, solve_ik
 from arm_sim.model import ArmModel
@@ -43,6 +42,8 @@ from arm_sim.task_space import (
     pose_error,
     task_state,
 )
+from hybrid_common.config import ConfigError, as_mapping, as_positive, as_vector, check_keys, load_yaml
+from hybrid_common.resources import config_dir
 from wall_sensor.sensor import sensor_to_world
 
 from hybrid_follower.hybrid import (
@@ -54,7 +55,10 @@ from hybrid_follower.hybrid import (
     LeaderMotion,
 )
 
-CONTROLLERS_FILE = Path(__file__).resolve().parents[3] / 'config' / 'controllers.yaml'
+
+def controllers_file() -> Path:
+    """``config/controllers.yaml``: the comparison laws' gains and tuning rule inputs."""
+    return config_dir() / 'controllers.yaml'
 DEFAULT_PERIOD = 0.01  # s; DESIGN section 8 (100 Hz). Pass the scenario's control_period_s.
 
 # Parameter kinds: 'gain' = 6 positive numbers, 'gain0' = 6 numbers >= 0, 'pose' = 6 numbers (expressions ok),
@@ -79,7 +83,7 @@ _FILE_CACHE: dict[tuple[str, float], dict[str, Any]] = {}
 
 def load_controllers_file(path: str | Path | None = None) -> dict[str, Any]:
     """The ``controllers:`` mapping of ``config/controllers.yaml`` (cached per path and mtime)."""
-    path = Path(path or CONTROLLERS_FILE)
+    path = Path(path or controllers_file())
     try:
         stamp = path.stat().st_mtime
     except OSError as exc:
@@ -127,7 +131,7 @@ def controller_parameters(config: HybridConfig, path: str | Path | None = None,
         return {}
     spec = PARAMETERS[name]
     check_keys(overrides, key, set(), set(spec))
-    file_path = Path(path or CONTROLLERS_FILE)
+    file_path = Path(path or controllers_file())
     section = load_controllers_file(file_path).get(name)
     if section is None:
         raise ConfigError(f'{file_path.name}: controllers.{name}: missing (needed by follower.controller {name!r})')
@@ -507,5 +511,5 @@ def tuning_rule(model: ArmModel, scenario: Any, guess: np.ndarray, integral_frac
 
 def tuning_inputs(path: str | Path | None = None) -> Mapping[str, Any]:
     """The ``tuning:`` section of ``controllers.yaml`` (scenario, IK guess, integral fraction)."""
-    path = Path(path or CONTROLLERS_FILE)
+    path = Path(path or controllers_file())
     return as_mapping(load_yaml(path).get('tuning', {}), f'{path.name}: tuning')

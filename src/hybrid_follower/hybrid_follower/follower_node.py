@@ -50,7 +50,7 @@ Topics (absolute, from the namespace parameters)
     pub ``/<follower>/controller_loop_timing``  realtime only: std_msgs/Float64MultiArray, per command its
                                         step, the time since the previous command's computation started
                                         and the computation time (inputs to publication), about once a
-                                        second (:mod:`arm_sim.loop_timing`)
+                                        second (:mod:`hybrid_common.loop_timing`)
     pub ``/<follower>/status``          std_msgs/Float64MultiArray, one per computed step (plus one per
                                         ``state_stale`` watchdog period in realtime), layout
                                         :data:`STATUS_LAYOUT` (54 values):
@@ -67,7 +67,7 @@ Topics (absolute, from the namespace parameters)
                  replaced or modified the law's command; see [43])
         [32]     dropped messages so far (all reasons)
         [33]     saturated steps so far (a joint torque was clipped)
-        [34:43]  dropped messages so far per reason, in ``arm_sim.validation.DROP_REASONS`` order:
+        [34:43]  dropped messages so far per reason, in ``hybrid_common.validation.DROP_REASONS`` order:
                  length, empty, non_finite, names, stamp_off_grid, stamp_backwards, stamp_future,
                  frame, unsynchronised
         [43]     flags of this step, bit i = ``safety.FLAGS[i]``: 1 leader_stale, 2 wrench_stale,
@@ -78,7 +78,7 @@ Topics (absolute, from the namespace parameters)
         [53]     wrench age [s]: likewise for the wrench
 
 Synchronisation (lockstep)
-    Inputs are buffered by step index k (stamps are exact, :mod:`arm_sim.ros_common`). Step k is
+    Inputs are buffered by step index k (stamps are exact, :mod:`hybrid_common.ros_common`). Step k is
     computed once the node holds the leader state t_k (+ the leader acceleration t_k in measured
     mode), the follower state t_k and the wrench t_k; steps are computed once each, in increasing
     order, with the same functions in the same order as ``HeadlessSimulation.run`` (observer, F_d(t_k),
@@ -110,10 +110,11 @@ import time
 from dataclasses import replace
 
 import numpy as np
-from arm_sim.loop_timing import CONTROLLER_FIELDS
 from arm_sim.model import ArmModel
 from arm_sim.robot_config import N_JOINTS
-from arm_sim.ros_common import (
+from geometry_msgs.msg import WrenchStamped
+from hybrid_common.loop_timing import CONTROLLER_FIELDS
+from hybrid_common.ros_common import (
     COMMAND_QOS,
     SENSOR_QOS,
     STATE_QOS,
@@ -138,9 +139,8 @@ from arm_sim.ros_common import (
     step_time,
     wrench_vector,
 )
-from arm_sim.validation import StepReference, joint_vectors, step_of, target_force
-from arm_sim.validation import wrench as valid_wrench
-from geometry_msgs.msg import WrenchStamped
+from hybrid_common.validation import StepReference, joint_vectors, step_of, target_force
+from hybrid_common.validation import wrench as valid_wrench
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -148,6 +148,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 from trajectory_msgs.msg import JointTrajectory
 
+from hybrid_follower.follower_setup import FollowerSetup, load_follower_setup
 from hybrid_follower.hybrid import HybridGains, LeaderObserver
 from hybrid_follower.safety import (
     FLAG,
@@ -164,7 +165,6 @@ from hybrid_follower.safety import (
     flag_names,
     safety_params_from,
 )
-from hybrid_follower.scenario import Scenario, load_scenario
 
 __all__ = ['MODE_FAULT', 'MODE_HYBRID', 'MODE_OVERRIDE', 'MODE_POSITION', 'MODE_SAFE', 'STATUS_LAYOUT',
            'FollowerNode', 'main']
@@ -208,7 +208,7 @@ def _check_gain(name: str, value) -> str | None:
 class FollowerNode(CountsDrops, FlushesLoopTiming, Node):
     """Pairs leader state, follower state and wrench by stamp and publishes the hybrid torque."""
 
-    def __init__(self, scenario: Scenario | None = None, node_name: str = 'follower_controller', **kwargs) -> None:
+    def __init__(self, scenario: FollowerSetup | None = None, node_name: str = 'follower_controller', **kwargs) -> None:
         super().__init__(node_name, **kwargs)
         scenario_file = declare(self, 'scenario_file', '', 'Scenario name (config/scenarios) or scenario file path')
         fns = declare(self, 'follower_namespace', 'follower', 'Namespace of the follower plant and sensor')
@@ -236,12 +236,12 @@ class FollowerNode(CountsDrops, FlushesLoopTiming, Node):
                 raise ParameterError(reason)
         if scenario is None:
             require(bool(scenario_file), 'scenario_file', 'required (a scenario name or a file path)')
-            scenario = load_scenario(scenario_file)
+            scenario = load_follower_setup(scenario_file)
         self.scenario = scenario
         self.period = scenario.control_period
         self._period_ns = period_ns(self.period)
         self.limits = scenario.robot.torque_limits
-        self.sensor_frame = scenario.sensor.frame_id
+        self.sensor_frame = scenario.sensor_frame
         self.force_reference = scenario.follower.force_reference
         self.measured_acceleration = acc_source == 'measured'
         self.realtime = clock_mode == 'realtime'
@@ -262,7 +262,7 @@ class FollowerNode(CountsDrops, FlushesLoopTiming, Node):
         reject_unknown_parameters(self)
 
         self.model = ArmModel(scenario.robot)
-        self.observer = LeaderObserver(self.model, scenario.leader.transform, config.min_cos_theta)
+        self.observer = LeaderObserver(self.model, scenario.leader_transform, config.min_cos_theta)
         self.safety = safety_params_from(safety_values)
         self.safe = SafeController(self.model, self._config_from_parameters(config), self.observer, self.limits,
                                    self.safety, period=scenario.control_period)

@@ -7,7 +7,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from arm_sim.config import ConfigError, as_float, as_mapping, check_keys, choice
+from hybrid_common.config import ConfigError, as_float, as_mapping, check_keys, choice
 
 TERM_TYPES = ('constant', 'step', 'ramp', 'sine')
 AXES = ('x', 'y', 'z', 'mx', 'my', 'mz')

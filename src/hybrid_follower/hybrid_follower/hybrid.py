@@ -22,10 +22,10 @@ from typing import Any
 import eigenpy
 import numpy as np
 import pinocchio as pin
-from arm_sim.config import ConfigError, as_mapping, as_positive, as_vector, check_keys, choice
 from arm_sim.euler import b_dot_times, checked_cos_theta, euler_zyx_entries, wrap_angle
 from arm_sim.model import LWA, ArmModel
 from arm_sim.task_space import RigidTransform, leader_task_motion
+from hybrid_common.config import ConfigError, as_mapping, as_positive, as_vector, check_keys, choice
 
 CONTROLLERS = ('hybrid_thesis', 'position')
 # Laws it is compared with (hybrid_follower.controllers; build any of them with make_controller()).

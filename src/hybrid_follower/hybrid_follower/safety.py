@@ -51,10 +51,10 @@ import numpy as np
 from arm_sim.euler import EulerSingularityError
 from arm_sim.hold import DEFAULT_DAMPING, DEFAULT_STIFFNESS, joint_hold_torque
 from arm_sim.model import ArmModel
-from arm_sim.validation import DROP_REASONS, all_finite
+from arm_sim.plant import saturate
+from hybrid_common.validation import DROP_REASONS, all_finite
 
 from hybrid_follower.controllers import make_controller
-from hybrid_follower.headless import saturate
 from hybrid_follower.hybrid import HybridConfig, HybridController, HybridOutput, LeaderMotion, LeaderObserver
 
 FLAGS: tuple[str, ...] = ('leader_stale', 'wrench_stale', 'state_stale', 'kinematic_singularity',

@@ -15,12 +15,12 @@ Topics (relative, i.e. in the leader's namespace)
                            ``name`` = the arm's joint names, in order
     pub ``controller_loop_timing``  realtime only: std_msgs/Float64MultiArray, per answered state its step, the
                            time since the previous one and the callback's compute time
-                           (:mod:`arm_sim.loop_timing`), about once a second
+                           (:mod:`hybrid_common.loop_timing`), about once a second
 
 The controller tracks X_d(t_k) with t_k = k T taken from the state's stamp (k exact, see
-:mod:`arm_sim.ros_common`). Every state is answered once, in stamp order; a state that is not newer
+:mod:`hybrid_common.ros_common`). Every state is answered once, in stamp order; a state that is not newer
 than the last one answered, more than 10 periods ahead of the newest accepted one, or malformed
-(see ``arm_sim.validation``; reordered joint names are reordered) is dropped and counted per reason
+(see ``hybrid_common.validation``; reordered joint names are reordered) is dropped and counted per reason
 (``dropped``, ``dropped_by_reason``). ``saturated`` counts the steps in which a joint torque was clipped.
 
 Configuration: :func:`hybrid_leader.tracking.load_leader_setup` (built on :mod:`arm_sim.world`); no
@@ -31,10 +31,11 @@ from __future__ import annotations
 
 import time
 
-from arm_sim.loop_timing import CONTROLLER_FIELDS
 from arm_sim.model import ArmModel
 from arm_sim.plant import saturate
-from arm_sim.ros_common import (
+from arm_sim.robot_config import N_JOINTS
+from hybrid_common.loop_timing import CONTROLLER_FIELDS
+from hybrid_common.ros_common import (
     COMMAND_QOS,
     STATE_QOS,
     CountsDrops,
@@ -50,7 +51,7 @@ from arm_sim.ros_common import (
     run_node,
     step_time,
 )
-from arm_sim.validation import all_finite
+from hybrid_common.validation import all_finite
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
@@ -62,7 +63,7 @@ class LeaderNode(CountsDrops, FlushesLoopTiming, Node):
 
     def __init__(self, scenario: LeaderSetup | None = None, node_name: str = 'leader_controller', **kwargs) -> None:
         super().__init__(node_name, **kwargs)
-        scenario_file, clock_mode, self.joint_names = declare_graph_node(self, 'leader')
+        scenario_file, clock_mode, self.joint_names = declare_graph_node(self, 'leader', N_JOINTS)
         if scenario is None:
             require(bool(scenario_file), 'scenario_file', 'required (a scenario name or a file path)')
             scenario = load_leader_setup(scenario_file)

@@ -17,11 +17,11 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from arm_sim.config import ConfigError, as_int, as_mapping, as_positive, as_vector, check_keys
 from arm_sim.contact import Wall, WallConfig
 from arm_sim.model import ArmModel
 from arm_sim.robot_config import RobotConfig
 from arm_sim.world import load_world
+from hybrid_common.config import ConfigError, as_int, as_mapping, as_positive, as_vector, check_keys
 
 
 @dataclass(frozen=True)

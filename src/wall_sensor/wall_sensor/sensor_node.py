@@ -17,7 +17,7 @@ Topics (relative, i.e. in the follower's namespace)
                           controller can pair the two exactly
     pub ``sensor_loop_timing``  realtime only: std_msgs/Float64MultiArray, per measured state its
                           step, the time since the previous one and the callback's compute time
-                          (:mod:`arm_sim.loop_timing`), about once a second
+                          (:mod:`hybrid_common.loop_timing`), about once a second
 
 One state in, one wrench out, in stamp order: a state whose stamp is not newer than the last one
 measured, too far ahead (``stamp_future``, more than 10 periods past the newest accepted step), or
@@ -35,9 +35,11 @@ from __future__ import annotations
 import time
 
 from arm_sim.contact import Wall
-from arm_sim.loop_timing import CONTROLLER_FIELDS
 from arm_sim.model import ArmModel
-from arm_sim.ros_common import (
+from arm_sim.robot_config import N_JOINTS
+from geometry_msgs.msg import WrenchStamped
+from hybrid_common.loop_timing import CONTROLLER_FIELDS
+from hybrid_common.ros_common import (
     SENSOR_QOS,
     STATE_QOS,
     CountsDrops,
@@ -52,7 +54,6 @@ from arm_sim.ros_common import (
     run_node,
     set_wrench,
 )
-from geometry_msgs.msg import WrenchStamped
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
@@ -64,7 +65,7 @@ class WallSensorNode(CountsDrops, FlushesLoopTiming, Node):
 
     def __init__(self, scenario: SensorSetup | None = None, node_name: str = 'wall_sensor', **kwargs) -> None:
         super().__init__(node_name, **kwargs)
-        scenario_file, clock_mode, self.joint_names = declare_graph_node(self, 'follower')
+        scenario_file, clock_mode, self.joint_names = declare_graph_node(self, 'follower', N_JOINTS)
         if scenario is None:
             require(bool(scenario_file), 'scenario_file', 'required (a scenario name or a file path)')
             scenario = load_sensor_setup(scenario_file)

@@ -17,12 +17,12 @@ from arm_sim.contact import Wall
 from arm_sim.model import ArmModel
 from arm_sim.plant import ArmPlant, saturate
 from arm_sim.world import InitialStates, initial_states
+from hybrid_follower.controllers import make_controller
+from hybrid_follower.hybrid import LeaderObserver
 from hybrid_leader.tracking import TrackingController
 from wall_sensor.sensor import ForceTorqueSensor
 
-from hybrid_follower.controllers import make_controller
-from hybrid_follower.hybrid import LeaderObserver
-from hybrid_follower.scenario import Scenario
+from hybrid_bringup.scenario import Scenario
 
 __all__ = ['TIMESERIES_COLUMNS', 'HeadlessSimulation', 'InitialStates', 'initial_states', 'saturate']
 

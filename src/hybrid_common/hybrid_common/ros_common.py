@@ -71,10 +71,9 @@ from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
-from arm_sim import validation
-from arm_sim.loop_timing import PUBLISH_EVERY_S, RT_PRIORITY_ENV, LoopTimingLog, layout_label
-from arm_sim.robot_config import N_JOINTS
-from arm_sim.validation import DROP_REASONS, MessageError, StepReference, new_counts, step_of
+from hybrid_common import validation
+from hybrid_common.loop_timing import PUBLISH_EVERY_S, RT_PRIORITY_ENV, LoopTimingLog, layout_label
+from hybrid_common.validation import DROP_REASONS, MessageError, StepReference, new_counts, step_of
 
 __all__ = ['DROP_REASONS', 'MessageError']  # re-exported: the nodes import them from here
 
@@ -170,11 +169,6 @@ def float_array(values: np.ndarray | Sequence[float]) -> array.array:
     return array.array('d', np.ascontiguousarray(values, dtype=np.float64).tobytes())
 
 
-def as_vector(field: Any, length: int = N_JOINTS, what: str = 'vector') -> np.ndarray:
-    """A message ``float64[]`` field as a float64 array; :class:`MessageError` unless ``length`` finite values."""
-    return validation.vector(field, length, what)
-
-
 def joint_state(stamp: Time, names: Sequence[str], position: np.ndarray | None = None,
                 velocity: np.ndarray | None = None, effort: np.ndarray | None = None) -> JointState:
     """A new JointState (a node that publishes every step reuses one: :class:`JointStateWriter`)."""
@@ -244,7 +238,7 @@ class CountsDrops:
         return dict(self._drops.by_reason)
 
 
-def declare_graph_node(node: Node, default_namespace: str) -> tuple[str, str, list[str]]:
+def declare_graph_node(node: Node, default_namespace: str, joint_count: int) -> tuple[str, str, list[str]]:
     """The parameters every state-driven node shares: ``scenario_file``, ``clock_mode`` and
     ``joint_name_prefix``; validated (unknown parameters refused). Returns (scenario_file,
     clock_mode, the expected joint names)."""
@@ -256,7 +250,7 @@ def declare_graph_node(node: Node, default_namespace: str) -> tuple[str, str, li
             f"expected 'lockstep' or 'realtime', got {clock_mode!r}")
     reject_unknown_parameters(node)
     ns = node.get_namespace().strip('/').rsplit('/', 1)[-1] or default_namespace
-    return scenario_file, clock_mode, [f'{prefix or ns + "_joint_"}{i}' for i in range(1, N_JOINTS + 1)]
+    return scenario_file, clock_mode, [f'{prefix or ns + "_joint_"}{i}' for i in range(1, joint_count + 1)]
 
 
 class DropCounter:
@@ -300,7 +294,7 @@ class StateInput:
     """The joint states of one arm for a node that answers each exactly once, in stamp order (the
     leader controller, the wrist sensor): :meth:`accept` gives the step and (q, q̇) of a state, or
     None after counting why it was dropped (not newer than the last one, more than
-    :data:`MAX_LEAD_PERIODS` ahead, malformed; see :mod:`arm_sim.validation`)."""
+    :data:`MAX_LEAD_PERIODS` ahead, malformed; see :mod:`hybrid_common.validation`)."""
 
     def __init__(self, period_ns: int, realtime: bool, joint_names: Sequence[str], drops: DropCounter) -> None:
         self.period_ns = period_ns
@@ -365,10 +359,10 @@ LOOP_TIMING_TOPIC = 'loop_timing'
 
 
 class LoopTimingPublisher:
-    """Publishes a realtime node's :class:`arm_sim.loop_timing.LoopTimingLog` on ``loop_timing``.
+    """Publishes a realtime node's :class:`hybrid_common.loop_timing.LoopTimingLog` on ``loop_timing``.
 
     std_msgs/Float64MultiArray, ``STATUS_QOS``, about once a second and on :meth:`flush`: dim[0] =
-    'cycle' (rows), dim[1] = the column names joined by '|' (``arm_sim.loop_timing``), data row-major.
+    'cycle' (rows), dim[1] = the column names joined by '|' (``hybrid_common.loop_timing``), data row-major.
     """
 
     def __init__(self, node: Node, fields: tuple[str, ...], topic: str = LOOP_TIMING_TOPIC) -> None:

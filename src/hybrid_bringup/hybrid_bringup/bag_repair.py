@@ -12,7 +12,7 @@ records are ``opcode u8, length u64, body``; chunks hold the same records, uncom
 stops at the first incomplete record, and writes a new, complete bag with the rosbags ``Writer``
 (same topics, types, receive timestamps and raw CDR bytes) in place of the old one; the damaged
 folder is kept beside it as ``<bag>.partial``. The recorder closes and flushes a chunk every
-:data:`hybrid_follower.recorder.FLUSH_PERIOD_S`, so at most that much of the recording before the
+:data:`hybrid_bringup.recorder.FLUSH_PERIOD_S`, so at most that much of the recording before the
 kill is lost.
 """
 

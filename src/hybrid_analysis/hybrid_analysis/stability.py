@@ -31,7 +31,7 @@ stiffens like 1/ρ⁴ toward the wall, so a transient that dips closer sees a la
 (see docs/stability.md). :func:`simulate_force_axis` integrates the nonlinear, unilateral,
 sampled 1-D loop for such questions (impact peak, bouncing).
 
-CLI: ``python -m hybrid_follower.stability --help`` (console script ``stability``).
+CLI: ``python -m hybrid_analysis.stability --help`` (console script ``stability``).
 Pure numpy; the model is only needed for :func:`mobility_along_normal` and ``--scenario``.
 """
 
@@ -725,8 +725,7 @@ def scenario_mobility(name: str, contact: ContactSpec | None = None,
                       operating_force: float = DEFAULT_FORCE) -> tuple[float, np.ndarray, np.ndarray]:
     """(w, q, pose) at the contact configuration of a scenario (see :func:`contact_configuration`)."""
     from arm_sim.model import ArmModel
-
-    from hybrid_follower.scenario import load_scenario
+    from hybrid_bringup.scenario import load_scenario
 
     scenario = load_scenario(name)
     q, pose, axis = contact_configuration(scenario, contact, operating_force)
@@ -743,8 +742,7 @@ def mobility_along_trajectory(name: str, duration: float | None = None, samples:
     """
     from arm_sim.ik import solve_ik
     from arm_sim.model import ArmModel
-
-    from hybrid_follower.scenario import load_scenario
+    from hybrid_bringup.scenario import load_scenario
 
     if samples < 3:
         raise ValueError(f'samples: expected >= 3, got {samples}')

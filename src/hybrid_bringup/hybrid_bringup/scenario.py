@@ -18,31 +18,26 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from arm_sim.config import (
-    ConfigError,
-    as_mapping,
-    check_keys,
-)
 from arm_sim.contact import WallConfig
 from arm_sim.plant import PlantConfig
 from arm_sim.robot_config import RobotConfig
 from arm_sim.task_space import RigidTransform
 from arm_sim.trajectory import Circle, ConstantPose
 from arm_sim.world import (  # noqa: F401 - re-exported: the scenario API of this package
-    CONFIG_DIR,
-    SCENARIO_DIR,
     LeaderStart,
     WorldSpec,
     load_scenario_source,
     resolve_scenario_path,
     scenario_names,
 )
+from hybrid_common.config import (
+    ConfigError,
+    as_mapping,
+    check_keys,
+)
+from hybrid_follower.follower_setup import FollowerSpec
 from hybrid_leader.tracking import TrackingGains
 from wall_sensor.sensor import SensorConfig
-
-from hybrid_follower.controllers import controller_parameters
-from hybrid_follower.force_reference import ForceProfile
-from hybrid_follower.hybrid import HybridConfig
 
 _TOP_REQUIRED = {'duration_s', 'control_period_s', 'robot_file', 'initial_pose', 'initial_guess',
                  'leader', 'follower', 'wall'}
@@ -56,12 +51,6 @@ class LeaderSpec:
     initial_guess: np.ndarray
     start_on_trajectory: bool  # True: start at X_d(0) with Ẋ_d(0); False: start at the follower's X(0)
     transform: RigidTransform  # leader base -> follower world
-
-
-@dataclass(frozen=True)
-class FollowerSpec:
-    control: HybridConfig
-    force_reference: ForceProfile
 
 
 @dataclass(frozen=True)
@@ -108,21 +97,6 @@ def _leader_from_dict(data: Any, key: str = 'leader') -> LeaderSpec:
                       start.initial_guess, start.start_on_trajectory, start.transform)
 
 
-def _follower_from_dict(data: Any, key: str = 'follower') -> FollowerSpec:
-    data = as_mapping(data, key)
-    check_keys(data, key, {'controller', 'selection_force', 'gains'},
-               {'selection_position', 'force_reference', 'jacobian_damping', 'min_cos_theta', 'controller_params'})
-    control = HybridConfig.from_dict(data, key)
-    controller_parameters(control, key=f'{key}.controller_params')  # comparison laws: gains resolvable?
-    if 'force_reference' in data:
-        force = ForceProfile.from_dict(data['force_reference'], f'{key}.force_reference')
-    elif control.controller == 'position':
-        force = ForceProfile.zero()
-    else:
-        raise ConfigError(f'{key}.force_reference: missing required key (needed by controller {control.controller!r})')
-    return FollowerSpec(control, force)
-
-
 def load_scenario(name_or_path: str | Path) -> Scenario:
     merged, path = load_scenario_source(name_or_path)
     try:
@@ -131,7 +105,7 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
         raise ConfigError(f'{path.name}: {exc}') from None
 
 
-def scenario_from_dict(data: dict[str, Any], default_name: str = 'scenario', base_dir: Path = SCENARIO_DIR) -> Scenario:
+def scenario_from_dict(data: dict[str, Any], default_name: str = 'scenario', base_dir: Path | None = None) -> Scenario:
     data = as_mapping(data, 'scenario')
     check_keys(data, 'scenario', _TOP_REQUIRED, _TOP_OPTIONAL)
     leader = _leader_from_dict(data['leader'])  # full key check of the leader section first
@@ -149,7 +123,7 @@ def scenario_from_dict(data: dict[str, Any], default_name: str = 'scenario', bas
         initial_pose=world.initial_pose,
         initial_guess=world.initial_guess,
         leader=leader,
-        follower=_follower_from_dict(data['follower']),
+        follower=FollowerSpec.from_dict(data['follower']),
         wall=world.wall,
         sensor=SensorConfig.from_dict(data.get('sensor', {})),
         plant=world.plant,

@@ -27,9 +27,8 @@ import numpy as np
 from arm_sim.euler import wrap_angle
 from arm_sim.model import ArmModel
 from arm_sim.task_space import task_state
-
-from hybrid_follower.headless import TIMESERIES_COLUMNS
-from hybrid_follower.scenario import Scenario
+from hybrid_bringup.headless import TIMESERIES_COLUMNS
+from hybrid_bringup.scenario import Scenario
 
 CONTACT_THRESHOLD_N = 1e-3
 IMPACT_WINDOW_S = 1.0

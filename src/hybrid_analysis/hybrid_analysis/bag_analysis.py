@@ -19,13 +19,10 @@ from pathlib import Path
 
 import numpy as np
 from arm_sim.euler import euler_zyx
-from arm_sim.loop_timing import PLANT_FIELDS, fields_from_label, summarize
 from arm_sim.model import ArmModel
-from rosbags.rosbag2 import Reader
-from rosbags.typesys import Stores, get_typestore
-from wall_sensor.sensor import sensor_to_world
-
-from hybrid_follower.headless import TIMESERIES_COLUMNS
+from hybrid_bringup.headless import TIMESERIES_COLUMNS
+from hybrid_bringup.scenario import Scenario
+from hybrid_common.loop_timing import PLANT_FIELDS, fields_from_label, summarize
 from hybrid_follower.hybrid import LeaderObserver
 from hybrid_follower.safety import (
     FLAGS,
@@ -37,7 +34,9 @@ from hybrid_follower.safety import (
     STATUS_REASONS_SLICE,
     STATUS_SATURATED_INDEX,
 )
-from hybrid_follower.scenario import Scenario
+from rosbags.rosbag2 import Reader
+from rosbags.typesys import Stores, get_typestore
+from wall_sensor.sensor import sensor_to_world
 
 
 class BagAnalysisError(RuntimeError):
@@ -207,7 +206,7 @@ def loop_wall_time(bag: Path) -> float | None:
 
 
 def loop_timing_rows(bag: Path) -> dict[str, tuple[tuple[str, ...], np.ndarray]]:
-    """Topic -> (columns, rows) of every ``*_loop_timing`` topic in the bag (:mod:`arm_sim.loop_timing`)."""
+    """Topic -> (columns, rows) of every ``*_loop_timing`` topic in the bag (:mod:`hybrid_common.loop_timing`)."""
     store = get_typestore(Stores.ROS2_JAZZY)
     chunks: dict[str, list[np.ndarray]] = defaultdict(list)
     fields: dict[str, tuple[str, ...]] = {}
@@ -227,7 +226,7 @@ def realtime_timing(bag: Path, namespaces: list[str], period: float) -> dict[str
     """Loop timing of a realtime run.
 
     From the nodes' own ``*_loop_timing`` topics when recorded (each node times its loop on its own
-    monotonic clock, see :mod:`arm_sim.loop_timing`): per node (``nodes``: '/follower/plant', ...)
+    monotonic clock, see :mod:`hybrid_common.loop_timing`): per node (``nodes``: '/follower/plant', ...)
     the period jitter |Δt - T| (p50, p99, max), missed cycles (Δt > 1.5 T), and for plants the
     state -> command latency (p50, p99, max) and late commands (none arrived before the next tick).
     The top-level figures are the worst node's jitter, the plants' pooled latency and the totals.

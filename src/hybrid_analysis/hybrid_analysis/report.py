@@ -2,7 +2,7 @@
 each run is checked against, with a pass/fail mark computed from the metrics (never by hand).
 
     python scripts/run_all.py --all            # runs the ten scenarios (lockstep) and writes report/
-    python -m hybrid_follower.report RUNS_DIR  # (re)writes report/ from an existing --all folder
+    python -m hybrid_analysis.report RUNS_DIR  # (re)writes report/ from an existing --all folder
 """
 
 from __future__ import annotations
@@ -17,11 +17,13 @@ from typing import Any
 
 import numpy as np
 from arm_sim.model import ArmModel
+from hybrid_bringup.scenario import Scenario, load_scenario
 
-from hybrid_follower.analysis import COL, read_timeseries_csv
-from hybrid_follower.scenario import Scenario, load_scenario
+from hybrid_analysis.analysis import COL, read_timeseries_csv
 
-REPORT_DIR = Path(__file__).resolve().parents[3] / 'report'
+REPORT_DIR = Path('report')
+"""Default output folder of the report command (relative to the working directory; the repository keeps
+its report in ``report/``)."""
 
 Metrics = dict[str, Any]
 

@@ -14,7 +14,7 @@ The bag is closed on SIGINT/SIGTERM (the writer's ``close()`` writes the MCAP su
 ``metadata.yaml``). The rosbags MCAP writer keeps messages in an in-memory chunk of up to 1 MiB;
 so that a killed recorder loses little, this node closes the current chunk and flushes the file
 to the OS every :data:`FLUSH_PERIOD_S` (wall clock). A recorder killed by SIGKILL still leaves no
-summary and no ``metadata.yaml``: ``hybrid_follower.bag_repair.salvage_bag`` (run by the graph
+summary and no ``metadata.yaml``: ``hybrid_bringup.bag_repair.salvage_bag`` (run by the graph
 runner) rebuilds the bag from the flushed chunks.
 
 A write error (full disk, folder removed) stops the recorder with status 2 and a one-line reason.
@@ -26,7 +26,7 @@ import json
 import sys
 from pathlib import Path
 
-from arm_sim.ros_common import (
+from hybrid_common.ros_common import (
     CLOCK_QOS,
     COMMAND_QOS,
     HISTORY_DEPTH,
@@ -50,7 +50,7 @@ EXIT_WRITE_ERROR = 2
 
 LOOP_TIMING_TOPICS = {'plant': ('plant_loop_timing', 'controller_loop_timing'),
                       'follower': ('plant_loop_timing', 'sensor_loop_timing', 'controller_loop_timing')}
-"""Realtime nodes' loop-timing topics (``arm_sim.loop_timing``) per arm kind, relative to its namespace."""
+"""Realtime nodes' loop-timing topics (``hybrid_common.loop_timing``) per arm kind, relative to its namespace."""
 
 
 def graph_topics(followers: list[str], leader: str = 'leader',
@@ -173,7 +173,7 @@ class BagRecorder(Node):
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``python -m hybrid_follower.recorder BAG_DIR --followers follower [--info JSON]``."""
+    """``python -m hybrid_bringup.recorder BAG_DIR --followers follower [--info JSON]``."""
     import argparse
 
     import rclpy

@@ -15,7 +15,7 @@ Process faults
       ignored so it always completes. On Linux every child also gets ``PR_SET_PDEATHSIG`` =
       SIGTERM, so even a SIGKILLed runner leaves no orphans.
     * A recorder that died without closing the bag (no summary, no ``metadata.yaml``): the bag is
-      rebuilt from its flushed chunks (:mod:`hybrid_follower.bag_repair`), and the error says so.
+      rebuilt from its flushed chunks (:mod:`hybrid_bringup.bag_repair`), and the error says so.
 """
 
 from __future__ import annotations
@@ -32,9 +32,9 @@ from pathlib import Path
 from typing import Any
 
 import yaml
-from arm_sim.loop_timing import RT_PRIORITY_ENV
+from hybrid_common.loop_timing import RT_PRIORITY_ENV
 
-from hybrid_follower.scenario import Scenario
+from hybrid_bringup.scenario import Scenario
 
 GRACE_S = 2.0  # SIGINT -> SIGKILL for the nodes (they hold nothing that needs flushing)
 RECORDER_GRACE_S = 5.0  # the recorder closes the bag: it gets longer
@@ -81,6 +81,16 @@ class NodeProcess:
             return '\n'.join(self.log_path.read_text().splitlines()[-lines:])
         except OSError:
             return ''
+
+
+@dataclass(frozen=True)
+class GraphRecording:
+    """What :func:`record_graph` leaves: the closed bag, the follower namespaces, the mode, the wall time."""
+
+    bag: Path
+    namespaces: list[str]
+    mode: str
+    wall_time_s: float  # from the first process start to the end of the run (start-up and discovery included)
 
 
 def _die_with_parent() -> None:
@@ -137,7 +147,7 @@ def graph_processes(scenario_file: Path, scenario: Scenario, out_dir: Path, mode
     logs.mkdir(parents=True, exist_ok=True)
     sf = str(scenario_file)
     plants = ['leader', *followers]
-    procs = [NodeProcess('recorder', [sys.executable, '-m', 'hybrid_follower.recorder', str(out_dir / 'bag'),
+    procs = [NodeProcess('recorder', [sys.executable, '-m', 'hybrid_bringup.recorder', str(out_dir / 'bag'),
                                       '--followers', *followers, '--info', json.dumps(info),
                                       *(['--loop-timing'] if mode == 'realtime' else [])],
                          logs / 'recorder.log')]
@@ -275,16 +285,17 @@ class GraphRun:
         return note
 
 
-def run_graph(scenario: Scenario, out_dir: Path, mode: str = 'lockstep', plots: bool = True, followers: int = 1,
-              domain_id: int | None = None, timeout: float | None = None, rt_priority: int = 0) -> dict[str, Any]:
-    """Run ``scenario`` through the node graph, record the bag, analyse it; returns the metrics.
+def record_graph(scenario: Scenario, out_dir: Path, mode: str = 'lockstep', followers: int = 1,
+                 domain_id: int | None = None, timeout: float | None = None, rt_priority: int = 0) -> GraphRecording:
+    """Run ``scenario`` through the node graph and record the bag into ``out_dir/bag``.
+
+    Raises :class:`GraphRunError` (naming the node or step that failed, and what the bag holds) unless
+    the run completed and the recorder closed the bag. The analysis is
+    :func:`hybrid_analysis.pipeline.run_graph`.
 
     ``rt_priority`` (realtime mode): SCHED_FIFO priority of every node but the recorder
-    (``HYBRID_RT_PRIORITY``, see :func:`arm_sim.ros_common.tune_process`); 0 = normal scheduling.
+    (``HYBRID_RT_PRIORITY``, see :func:`hybrid_common.ros_common.tune_process`); 0 = normal scheduling.
     """
-    from hybrid_follower.analysis import compute_metrics, write_run_outputs
-    from hybrid_follower.bag_analysis import loop_wall_time, realtime_timing, status_summary, timeseries_from_bag
-
     out_dir.mkdir(parents=True, exist_ok=True)
     scenario_file = out_dir / 'scenario.yaml'
     scenario_file.write_text(yaml.safe_dump(scenario.source, sort_keys=False))
@@ -326,36 +337,12 @@ def run_graph(scenario: Scenario, out_dir: Path, mode: str = 'lockstep', plots: 
         raise GraphRunError(f'{failure}\n{run.stop_note()}; {bag_note}')
     if codes.get('recorder') not in (0, None):
         raise GraphRunError(f'node recorder exited with status {codes["recorder"]}; {bag_note}')
-    ts = timeseries_from_bag(out_dir / 'bag', scenario, namespaces[0], skip_incomplete=mode == 'realtime')
-    from hybrid_follower import bag_analysis
-    incomplete = bag_analysis.LAST_SKIPPED
-    counters = status_summary(out_dir / 'bag', namespaces)
-    loop = loop_wall_time(out_dir / 'bag')
-    metrics = compute_metrics(ts, scenario, mode=mode, wall_time_s=loop if loop else wall,
-                              dropped_messages=counters['dropped_messages'],
-                              saturated_steps=counters['saturated_steps'])
-    metrics['dropped_by_reason'] = counters['dropped_by_reason']
-    metrics['safety_steps'] = counters['safety_steps']
-    metrics['followers'] = len(namespaces)
-    if len(namespaces) > 1:
-        metrics['per_follower'] = {}
-        for ns in namespaces:
-            m = compute_metrics(timeseries_from_bag(out_dir / 'bag', scenario, ns, skip_incomplete=mode == 'realtime'),
-                                scenario, mode=mode,
-                                wall_time_s=metrics['wall_time_s'])
-            metrics['per_follower'][ns] = {k: m[k] for k in ('rms_position_error_m', 'force_error_rms_N',
-                                                             'peak_force_N', 'first_contact_time_s')}
-    metrics['total_wall_time_s'] = wall  # including process start-up and discovery
-    if mode == 'realtime':
-        metrics['realtime'] = realtime_timing(out_dir / 'bag', ['leader', *namespaces], scenario.control_period)
-        metrics['realtime']['incomplete_steps'] = incomplete  # commanded steps lacking a state or wrench in the bag
-    write_run_outputs(ts, scenario, out_dir, metrics, plots=plots)
-    return metrics
+    return GraphRecording(out_dir / 'bag', namespaces, mode, wall)
 
 
 def _check_bag(bag: Path, recorder_status: int | None) -> str:
     """Make sure the bag opens (salvage it if the recorder died); a one-line note for the error message."""
-    from hybrid_follower.bag_repair import BagRepairError, bag_opens, salvage_bag
+    from hybrid_bringup.bag_repair import BagRepairError, bag_opens, salvage_bag
 
     if not bag.exists():
         return f'no bag was written ({bag} missing)'

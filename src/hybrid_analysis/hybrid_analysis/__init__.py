@@ -1,0 +1,1 @@
+"""Metrics, bag analysis, plots, report, stability tool and the comparison engine."""

@@ -1,0 +1,21 @@
+from setuptools import find_packages, setup
+
+package_name = 'hybrid_common'
+
+setup(
+    name=package_name,
+    version='0.1.0',
+    packages=find_packages(exclude=['test']),
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
+        ('share/' + package_name, ['package.xml']),
+    ],
+    install_requires=['setuptools'],
+    zip_safe=True,
+    maintainer='Hybrid control team',
+    maintainer_email='robotics@example.com',
+    description=('What every node and tool shares: config and message validation, QoS profiles, exact stamps, '
+                 'message conversions, parameters, loop timing and the node runner.'),
+    license='Apache-2.0',
+    entry_points={'console_scripts': []},
+)
