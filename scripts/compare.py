@@ -71,7 +71,9 @@ STABLE_MAX_FORCE_N = 500.0
 CONTACT_LOSS_MARK = 0.01  # ↯: bounded, but out of contact > 1 % of the time after 5 s (bouncing)
 LPF_HZ = 20.0
 CONTROLLER_ORDER = ('hybrid_thesis', 'raibert_craig', 'yoshikawa', 'parallel', 'impedance', 'admittance', 'position')
-ROS_ONLY = ('_node.py', 'ros_common.py', 'recorder.py', 'graph_runner.py', 'bag_analysis.py', 'bag_repair.py')
+ROS_ONLY = ('_node.py', 'qos.py', 'stamps.py', 'conversions.py', 'inputs.py', 'parameters.py',
+            'loop_timing_publisher.py', 'node_runner.py', 'recorder.py', 'graph_runner.py', 'bag_analysis.py',
+            'bag_repair.py')
 SOURCE_MODULES = sorted(  # the pure code a headless run depends on (ROS glue excluded), for the cache key
     str(p.relative_to(ROOT)) for p in (ROOT / 'src').glob('*/*/*.py') if not p.name.endswith(ROS_ONLY))
 # (the wall, sensor, leader and follower configuration enter the key through the merged scenario source)

@@ -25,17 +25,10 @@ from arm_sim.plant_node import PlantNode
 from geometry_msgs.msg import WrenchStamped
 from hybrid_bringup.headless import TIMESERIES_COLUMNS, HeadlessSimulation
 from hybrid_bringup.scenario import load_scenario
-from hybrid_common.ros_common import (
-    COMMAND_QOS,
-    SENSOR_QOS,
-    STATE_QOS,
-    STATUS_QOS,
-    ParameterError,
-    joint_state,
-    set_wrench,
-    stamp_from_ns,
-    step_index,
-)
+from hybrid_common.conversions import joint_state, set_wrench
+from hybrid_common.parameters import ParameterError
+from hybrid_common.qos import COMMAND_QOS, SENSOR_QOS, STATE_QOS, STATUS_QOS
+from hybrid_common.stamps import stamp_from_ns, step_index
 from hybrid_common.validation import DROP_REASONS
 from hybrid_follower.follower_node import FollowerNode
 from hybrid_follower.safety import FLAG, MODE_FAULT, MODE_HYBRID, MODE_SAFE, STATUS_INDEX

@@ -25,7 +25,9 @@ from arm_sim.plant_node import PlantNode
 from geometry_msgs.msg import WrenchStamped
 from hybrid_bringup.headless import TIMESERIES_COLUMNS, HeadlessSimulation
 from hybrid_bringup.scenario import load_scenario, resolve_scenario_path
-from hybrid_common.ros_common import COMMAND_QOS, STATE_QOS, STATUS_QOS, TARGET_QOS, ParameterError, step_index
+from hybrid_common.parameters import ParameterError
+from hybrid_common.qos import COMMAND_QOS, STATE_QOS, STATUS_QOS, TARGET_QOS
+from hybrid_common.stamps import step_index
 from hybrid_follower.follower_node import STATUS_LAYOUT, FollowerNode
 from hybrid_leader.leader_node import LeaderNode
 from rclpy.executors import SingleThreadedExecutor

@@ -58,7 +58,9 @@ def test_layout_labels_round_trip_and_unknown_layouts_are_refused():
 @pytest.mark.parametrize('value', ['-1', '100', 'fifo', '1.5'])
 def test_bad_rt_priority_refuses_to_start(monkeypatch, value):
     import rclpy.logging
-    from hybrid_common.ros_common import RT_PRIORITY_ENV, ParameterError, tune_process
+    from hybrid_common.loop_timing import RT_PRIORITY_ENV
+    from hybrid_common.node_runner import tune_process
+    from hybrid_common.parameters import ParameterError
     monkeypatch.setenv(RT_PRIORITY_ENV, value)
     with pytest.raises(ParameterError, match=RT_PRIORITY_ENV):
         tune_process(rclpy.logging.get_logger('test'))
@@ -66,7 +68,8 @@ def test_bad_rt_priority_refuses_to_start(monkeypatch, value):
 
 def test_rt_priority_zero_keeps_normal_scheduling(monkeypatch):
     import rclpy.logging
-    from hybrid_common.ros_common import RT_PRIORITY_ENV, tune_process
+    from hybrid_common.loop_timing import RT_PRIORITY_ENV
+    from hybrid_common.node_runner import tune_process
     monkeypatch.setenv(RT_PRIORITY_ENV, '0')
     tune_process(rclpy.logging.get_logger('test'))
     assert os.sched_getscheduler(0) == os.SCHED_OTHER
@@ -81,7 +84,7 @@ def test_rt_priority_switches_every_thread_or_warns():
     code = (
         "import os, threading, time\n"
         "import rclpy.logging\n"
-        "from hybrid_common.ros_common import tune_process\n"
+        "from hybrid_common.node_runner import tune_process\n"
         "t = threading.Thread(target=time.sleep, args=(2,), daemon=True); t.start()\n"
         "tune_process(rclpy.logging.get_logger('probe'))\n"
         "print(sorted({os.sched_getscheduler(int(x)) for x in os.listdir('/proc/self/task')}))\n"

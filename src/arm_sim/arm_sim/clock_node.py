@@ -37,19 +37,11 @@ from __future__ import annotations
 
 import time
 
-from hybrid_common.ros_common import (
-    CLOCK_QOS,
-    CLOCK_TOPIC,
-    COMMAND_QOS,
-    MessageError,
-    declare,
-    period_ns,
-    reject_unknown_parameters,
-    require,
-    run_node,
-    step_index,
-    step_stamp,
-)
+from hybrid_common.node_runner import run_node
+from hybrid_common.parameters import declare, reject_unknown_parameters, require
+from hybrid_common.qos import CLOCK_QOS, CLOCK_TOPIC, COMMAND_QOS
+from hybrid_common.stamps import period_ns, step_index, step_stamp
+from hybrid_common.validation import MessageError
 from rclpy.duration import Duration
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock

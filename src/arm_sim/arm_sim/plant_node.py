@@ -83,28 +83,15 @@ import time
 
 import numpy as np
 from builtin_interfaces.msg import Duration
+from hybrid_common.conversions import JointStateWriter, float_array, joint_state_vectors
+from hybrid_common.inputs import CountsDrops, DropCounter
 from hybrid_common.loop_timing import PLANT_FIELDS
-from hybrid_common.ros_common import (
-    CLOCK_READER_QOS,
-    CLOCK_TOPIC,
-    COMMAND_QOS,
-    STATE_QOS,
-    CountsDrops,
-    DropCounter,
-    FlushesLoopTiming,
-    JointStateWriter,
-    LoopTimingPublisher,
-    MessageError,
-    declare,
-    float_array,
-    joint_state_vectors,
-    latest_only,
-    reject_unknown_parameters,
-    require,
-    run_node,
-    step_index,
-    step_stamp,
-)
+from hybrid_common.loop_timing_publisher import FlushesLoopTiming, LoopTimingPublisher
+from hybrid_common.node_runner import run_node
+from hybrid_common.parameters import declare, reject_unknown_parameters, require
+from hybrid_common.qos import CLOCK_READER_QOS, CLOCK_TOPIC, COMMAND_QOS, STATE_QOS, latest_only
+from hybrid_common.stamps import step_index, step_stamp
+from hybrid_common.validation import MessageError
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState

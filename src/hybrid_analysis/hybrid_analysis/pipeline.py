@@ -39,7 +39,7 @@ def run_graph(scenario: Scenario, out_dir: Path, mode: str = 'lockstep', plots: 
     """Run ``scenario`` through the node graph, record the bag, analyse it; returns the metrics.
 
     ``rt_priority`` (realtime mode): SCHED_FIFO priority of every node but the recorder
-    (``HYBRID_RT_PRIORITY``, see :func:`hybrid_common.ros_common.tune_process`); 0 = normal scheduling.
+    (``HYBRID_RT_PRIORITY``, see :func:`hybrid_common.node_runner.tune_process`); 0 = normal scheduling.
     Raises :class:`~hybrid_bringup.graph_runner.GraphRunError` when the run failed.
     """
     recording = record_graph(scenario, out_dir, mode=mode, followers=followers, domain_id=domain_id,

@@ -294,7 +294,7 @@ def record_graph(scenario: Scenario, out_dir: Path, mode: str = 'lockstep', foll
     :func:`hybrid_analysis.pipeline.run_graph`.
 
     ``rt_priority`` (realtime mode): SCHED_FIFO priority of every node but the recorder
-    (``HYBRID_RT_PRIORITY``, see :func:`hybrid_common.ros_common.tune_process`); 0 = normal scheduling.
+    (``HYBRID_RT_PRIORITY``, see :func:`hybrid_common.node_runner.tune_process`); 0 = normal scheduling.
     """
     out_dir.mkdir(parents=True, exist_ok=True)
     scenario_file = out_dir / 'scenario.yaml'

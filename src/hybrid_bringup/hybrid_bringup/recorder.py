@@ -26,18 +26,8 @@ import json
 import sys
 from pathlib import Path
 
-from hybrid_common.ros_common import (
-    CLOCK_QOS,
-    COMMAND_QOS,
-    HISTORY_DEPTH,
-    SENSOR_QOS,
-    STATE_QOS,
-    STATUS_QOS,
-    TARGET_QOS,
-    init_rclpy,
-    make_executor,
-    release,
-)
+from hybrid_common.node_runner import init_rclpy, make_executor, release
+from hybrid_common.qos import CLOCK_QOS, COMMAND_QOS, HISTORY_DEPTH, SENSOR_QOS, STATE_QOS, STATUS_QOS, TARGET_QOS
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
 from rosbags.rosbag2 import StoragePlugin, Writer

@@ -29,7 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 
 RT_PRIORITY_ENV = 'HYBRID_RT_PRIORITY'
-"""Environment variable: SCHED_FIFO priority of a node process (``hybrid_common.ros_common.tune_process``)."""
+"""Environment variable: SCHED_FIFO priority of a node process (``hybrid_common.node_runner.tune_process``)."""
 
 PLANT_FIELDS = ('k', 'wake_s', 'period_s', 'lateness_s', 'command_latency_s')
 CONTROLLER_FIELDS = ('k', 'wake_s', 'period_s', 'compute_s')

@@ -78,7 +78,7 @@ Topics (absolute, from the namespace parameters)
         [53]     wrench age [s]: likewise for the wrench
 
 Synchronisation (lockstep)
-    Inputs are buffered by step index k (stamps are exact, :mod:`hybrid_common.ros_common`). Step k is
+    Inputs are buffered by step index k (stamps are exact, :mod:`hybrid_common.stamps`). Step k is
     computed once the node holds the leader state t_k (+ the leader acceleration t_k in measured
     mode), the follower state t_k and the wrench t_k; steps are computed once each, in increasing
     order, with the same functions in the same order as ``HeadlessSimulation.run`` (observer, F_d(t_k),
@@ -113,33 +113,15 @@ import numpy as np
 from arm_sim.model import ArmModel
 from arm_sim.robot_config import N_JOINTS
 from geometry_msgs.msg import WrenchStamped
+from hybrid_common.conversions import JointStateWriter, float_array, wrench_vector
+from hybrid_common.inputs import CountsDrops, DropCounter
 from hybrid_common.loop_timing import CONTROLLER_FIELDS
-from hybrid_common.ros_common import (
-    COMMAND_QOS,
-    SENSOR_QOS,
-    STATE_QOS,
-    STATUS_QOS,
-    TARGET_QOS,
-    CountsDrops,
-    DropCounter,
-    FlushesLoopTiming,
-    JointStateWriter,
-    LoopTimingPublisher,
-    MessageError,
-    ParameterError,
-    declare,
-    float_array,
-    latest_only,
-    period_ns,
-    reject_unknown_parameters,
-    require,
-    run_node,
-    stamp_to_ns,
-    step_stamp,
-    step_time,
-    wrench_vector,
-)
-from hybrid_common.validation import StepReference, joint_vectors, step_of, target_force
+from hybrid_common.loop_timing_publisher import FlushesLoopTiming, LoopTimingPublisher
+from hybrid_common.node_runner import run_node
+from hybrid_common.parameters import ParameterError, declare, reject_unknown_parameters, require
+from hybrid_common.qos import COMMAND_QOS, SENSOR_QOS, STATE_QOS, STATUS_QOS, TARGET_QOS, latest_only
+from hybrid_common.stamps import period_ns, stamp_to_ns, step_stamp, step_time
+from hybrid_common.validation import MessageError, StepReference, joint_vectors, step_of, target_force
 from hybrid_common.validation import wrench as valid_wrench
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.node import Node

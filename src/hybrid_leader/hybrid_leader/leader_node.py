@@ -18,7 +18,7 @@ Topics (relative, i.e. in the leader's namespace)
                            (:mod:`hybrid_common.loop_timing`), about once a second
 
 The controller tracks X_d(t_k) with t_k = k T taken from the state's stamp (k exact, see
-:mod:`hybrid_common.ros_common`). Every state is answered once, in stamp order; a state that is not newer
+:mod:`hybrid_common.stamps`). Every state is answered once, in stamp order; a state that is not newer
 than the last one answered, more than 10 periods ahead of the newest accepted one, or malformed
 (see ``hybrid_common.validation``; reordered joint names are reordered) is dropped and counted per reason
 (``dropped``, ``dropped_by_reason``). ``saturated`` counts the steps in which a joint torque was clipped.
@@ -34,23 +34,14 @@ import time
 from arm_sim.model import ArmModel
 from arm_sim.plant import saturate
 from arm_sim.robot_config import N_JOINTS
+from hybrid_common.conversions import JointStateWriter
+from hybrid_common.inputs import CountsDrops, DropCounter, StateInput
 from hybrid_common.loop_timing import CONTROLLER_FIELDS
-from hybrid_common.ros_common import (
-    COMMAND_QOS,
-    STATE_QOS,
-    CountsDrops,
-    DropCounter,
-    FlushesLoopTiming,
-    JointStateWriter,
-    LoopTimingPublisher,
-    StateInput,
-    declare_graph_node,
-    latest_only,
-    period_ns,
-    require,
-    run_node,
-    step_time,
-)
+from hybrid_common.loop_timing_publisher import FlushesLoopTiming, LoopTimingPublisher
+from hybrid_common.node_runner import run_node
+from hybrid_common.parameters import declare_graph_node, require
+from hybrid_common.qos import COMMAND_QOS, STATE_QOS, latest_only
+from hybrid_common.stamps import period_ns, step_time
 from hybrid_common.validation import all_finite
 from rclpy.node import Node
 from sensor_msgs.msg import JointState

@@ -38,22 +38,14 @@ from arm_sim.contact import Wall
 from arm_sim.model import ArmModel
 from arm_sim.robot_config import N_JOINTS
 from geometry_msgs.msg import WrenchStamped
+from hybrid_common.conversions import set_wrench
+from hybrid_common.inputs import CountsDrops, DropCounter, StateInput
 from hybrid_common.loop_timing import CONTROLLER_FIELDS
-from hybrid_common.ros_common import (
-    SENSOR_QOS,
-    STATE_QOS,
-    CountsDrops,
-    DropCounter,
-    FlushesLoopTiming,
-    LoopTimingPublisher,
-    StateInput,
-    declare_graph_node,
-    latest_only,
-    period_ns,
-    require,
-    run_node,
-    set_wrench,
-)
+from hybrid_common.loop_timing_publisher import FlushesLoopTiming, LoopTimingPublisher
+from hybrid_common.node_runner import run_node
+from hybrid_common.parameters import declare_graph_node, require
+from hybrid_common.qos import SENSOR_QOS, STATE_QOS, latest_only
+from hybrid_common.stamps import period_ns
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
