@@ -34,7 +34,7 @@ wall:
   repulsive:
     # The thesis (5.1) gives rho0 = 0.05 m but not eta. eta sets where the equilibrium lies and
     # so the local stiffness k_loc = -dF/drho (~1/rho^4) that the sampled 100 Hz loop (Table A.3
-    # gains, no delay) must hold: stable for k_loc < ~5000 N/m (python -m hybrid_follower.stability
+    # gains, no delay) must hold: stable for k_loc < ~5000 N/m (python -m hybrid_analysis.stability
     # --contact repulsive --eta ETA --force F; docs/stability.md section 3).
     # The scenarios use F_d = 8..30 N (const_ramp reaches 30 N). eta = 2e-3 N m^3 is the smallest
     # one-significant-digit eta whose spectral radius stays <= 0.98 over 10-30 N at the const_step

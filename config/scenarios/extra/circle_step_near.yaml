@@ -14,7 +14,7 @@ follower:
 wall:
   model: spring_damper   # the realistic default for runs that are not thesis reproductions (DESIGN 6)
   # k = 2e3 N/m: below the largest stiffness the sampled force loop holds with a one-step sensing
-  # delay (3131 N/m, python -m hybrid_follower.stability --delay-steps 1). In realtime the
+  # delay (3131 N/m, python -m hybrid_analysis.stability --delay-steps 1). In realtime the
   # state -> command latency (p50 ~1.4 ms, p99 ~3 ms) and commands that miss their tick act like
   # such a delay: at k = 1e4 (stable in lockstep, k_max 16266 N/m without delay) the realtime run
   # bounces (force RMS error ~27 N), at 2e3 it tracks to ~1 mN.
