@@ -19,10 +19,10 @@ venv: $(STAMP)
 
 $(STAMP): requirements.lock requirements.txt $(addsuffix /setup.py,$(PACKAGES))
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
-	$(PY) -m pip install --quiet --upgrade pip setuptools wheel
-	$(PY) -m pip install --quiet -r requirements.lock
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet -r requirements.lock  # everything, tools included (setuptools < 80 for colcon)
 	$(PY) -m pip install --quiet --no-deps $(addprefix -e ,$(PACKAGES))
-	$(PY) -c "import rclpy, pinocchio, rosbags, numpy; print('venv ready: pinocchio', pinocchio.__version__)"
+	$(PY) -c "import rclpy, pinocchio, rosbags, numpy, mypy, colcon_core; print('venv ready: pinocchio', pinocchio.__version__)"
 	touch $(STAMP)
 
 run: $(STAMP)
@@ -40,8 +40,13 @@ compare: $(STAMP)
 bench: $(STAMP)
 	$(PY) scripts/bench.py --json runs/bench.json
 
+# Every check runs (one report of everything); the target fails if any of them failed.
 lint: $(STAMP)
-	$(VENV)/bin/ruff check src scripts test
+	@status=0; \
+	echo '$$ ruff check src scripts test'; $(VENV)/bin/ruff check src scripts test || status=1; \
+	echo '$$ ruff format --check src scripts test'; $(VENV)/bin/ruff format --check src scripts test || status=1; \
+	echo '$$ mypy (mypy.ini: the seven packages under src/)'; $(PY) -m mypy --config-file mypy.ini || status=1; \
+	exit $$status
 
 clean-venv:
 	rm -rf $(VENV)

@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 from hybrid_common.config import (
@@ -56,7 +55,7 @@ class WallConfig:
             raise ConfigError(f'wall.repulsive.rho_min: expected 0 < rho_min < rho0 = {self.rho0}, got {self.rho_min}')
 
     @classmethod
-    def from_dict(cls, data: dict[str, Any], key: str = 'wall') -> WallConfig:
+    def from_dict(cls, data: object, key: str = 'wall') -> WallConfig:
         data = as_mapping(data, key)
         check_keys(data, key, {'normal', 'position', 'model'}, {'repulsive', 'spring_damper', 'friction', 'note'})
         normal = np.array(as_vector(data['normal'], f'{key}.normal', 3))

@@ -7,7 +7,6 @@ is split into ``substeps`` RK4 steps; the wall contact is evaluated at every RK4
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 from hybrid_common.config import ConfigError, as_int, as_mapping, check_keys, choice
@@ -45,7 +44,7 @@ class PlantConfig:
             raise ConfigError(f'plant.integrator: expected one of {list(INTEGRATORS)}, got {self.integrator!r}')
 
     @classmethod
-    def from_dict(cls, data: dict[str, Any], key: str = 'plant') -> PlantConfig:
+    def from_dict(cls, data: object, key: str = 'plant') -> PlantConfig:
         data = as_mapping(data, key)
         check_keys(data, key, set(), {'substeps', 'integrator'})
         return cls(as_int(data.get('substeps', 2), f'{key}.substeps', 1),

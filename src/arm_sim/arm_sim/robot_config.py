@@ -4,7 +4,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 from hybrid_common.config import (
@@ -54,7 +53,7 @@ class RobotConfig:
             raise ConfigError(f'robot: expected {N_JOINTS} joint rows and links')
 
     @classmethod
-    def from_dict(cls, data: dict[str, Any], key: str = 'robot') -> RobotConfig:
+    def from_dict(cls, data: object, key: str = 'robot') -> RobotConfig:
         data = as_mapping(data, key)
         check_keys(data, key, {'dh', 'links', 'gravity'}, {'com_convention', 'torque_limits', 'description'})
         dh = data['dh']

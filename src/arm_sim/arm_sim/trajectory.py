@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any, Protocol
+from typing import Protocol
 
 import numpy as np
 from hybrid_common.config import ConfigError, as_float, as_mapping, as_vector, check_keys, choice
@@ -60,7 +60,7 @@ class Circle:
         return pose, vel, acc
 
 
-def trajectory_from_dict(data: dict[str, Any], key: str) -> ConstantPose | Circle:
+def trajectory_from_dict(data: object, key: str) -> ConstantPose | Circle:
     data = as_mapping(data, key)
     kind = choice(data.get('type'), f'{key}.type', TRAJECTORY_TYPES)
     if kind == 'constant':

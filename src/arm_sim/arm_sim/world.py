@@ -80,7 +80,7 @@ def load_scenario_source(name_or_path: str | Path) -> tuple[dict[str, Any], Path
     return _load_merged(path), path
 
 
-def transform_from_dict(data: Any, key: str) -> RigidTransform:
+def transform_from_dict(data: object, key: str) -> RigidTransform:
     data = as_mapping(data, key)
     check_keys(data, key, set(), {'translation', 'rpy'})
     t = as_vector(data.get('translation', [0.0, 0.0, 0.0]), f'{key}.translation', 3)
@@ -98,7 +98,7 @@ class LeaderStart:
     transform: RigidTransform  # leader base -> follower world
 
     @classmethod
-    def from_dict(cls, data: Any, key: str = 'leader') -> LeaderStart:
+    def from_dict(cls, data: object, key: str = 'leader') -> LeaderStart:
         data = as_mapping(data, key)
         start = data.get('start', 'on_trajectory')
         if start not in LEADER_STARTS:
@@ -130,7 +130,7 @@ class WorldSpec:
         return int(round(self.duration / self.control_period))
 
     @classmethod
-    def from_source(cls, data: dict[str, Any], base_dir: Path | None = None) -> WorldSpec:
+    def from_source(cls, data: object, base_dir: Path | None = None) -> WorldSpec:
         data = as_mapping(data, 'scenario')
         for required in ('duration_s', 'control_period_s', 'robot_file', 'initial_pose', 'initial_guess',
                          'leader', 'wall'):

@@ -89,7 +89,7 @@ class Scenario:
         return Scenario(**{**self.__dict__, 'duration': float(duration), 'source': source})
 
 
-def _leader_from_dict(data: Any, key: str = 'leader') -> LeaderSpec:
+def _leader_from_dict(data: object, key: str = 'leader') -> LeaderSpec:
     data = as_mapping(data, key)
     check_keys(data, key, {'trajectory', 'gains', 'initial_guess'}, {'start', 'transform'})
     start = LeaderStart.from_dict(data, key)
@@ -105,7 +105,7 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
         raise ConfigError(f'{path.name}: {exc}') from None
 
 
-def scenario_from_dict(data: dict[str, Any], default_name: str = 'scenario', base_dir: Path | None = None) -> Scenario:
+def scenario_from_dict(data: object, default_name: str = 'scenario', base_dir: Path | None = None) -> Scenario:
     data = as_mapping(data, 'scenario')
     check_keys(data, 'scenario', _TOP_REQUIRED, _TOP_OPTIONAL)
     leader = _leader_from_dict(data['leader'])  # full key check of the leader section first

@@ -9,7 +9,8 @@ from __future__ import annotations
 import ast
 import math
 import operator
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
+from collections.abc import Set as AbstractSet
 from pathlib import Path
 from typing import Any
 
@@ -21,8 +22,9 @@ class ConfigError(ValueError):
     """A configuration file or value is malformed; the message names the key."""
 
 
-_BINOPS = {ast.Add: operator.add, ast.Sub: operator.sub, ast.Mult: operator.mul, ast.Div: operator.truediv}
-_UNARY = {ast.USub: operator.neg, ast.UAdd: operator.pos}
+_BINOPS: dict[type[ast.operator], Callable[[float, float], float]] = {
+    ast.Add: operator.add, ast.Sub: operator.sub, ast.Mult: operator.mul, ast.Div: operator.truediv}
+_UNARY: dict[type[ast.unaryop], Callable[[float], float]] = {ast.USub: operator.neg, ast.UAdd: operator.pos}
 
 
 def _eval_expr(node: ast.AST) -> float:
@@ -104,7 +106,8 @@ def _key_name(k: Any) -> str:
     return k if isinstance(k, str) and k and k.isprintable() and k.strip() == k else repr(k)
 
 
-def check_keys(section: Mapping[str, Any], key: str, required: set[str], optional: set[str] = frozenset()) -> None:
+def check_keys(section: Mapping[str, Any], key: str, required: AbstractSet[str],
+               optional: AbstractSet[str] = frozenset()) -> None:
     """Refuse unknown keys (typos must not be silently ignored) and name missing ones."""
     missing = sorted(required - set(section), key=str)
     if missing:

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -106,7 +107,7 @@ def summarize(rows: np.ndarray, fields: tuple[str, ...], period: float) -> LoopT
     periods = rows[:, col['period_s']]
     periods = periods[np.isfinite(periods)]
     jitter = np.abs(periods - period)
-    out = dict(cycles=int(rows.shape[0]), missed_cycles=int(np.sum(periods > MISSED_FACTOR * period)),
+    out: dict[str, Any] = dict(cycles=int(rows.shape[0]), missed_cycles=int(np.sum(periods > MISSED_FACTOR * period)),
                jitter_p50_ms=_pct(jitter, 50), jitter_p99_ms=_pct(jitter, 99),
                jitter_max_ms=float(jitter.max()) * 1e3 if jitter.size else math.nan)
     if fields == PLANT_FIELDS:

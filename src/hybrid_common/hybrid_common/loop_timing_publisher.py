@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import time
+from typing import TYPE_CHECKING
 
 from rclpy.duration import Duration
 from rclpy.node import Node
@@ -13,6 +14,11 @@ from hybrid_common.loop_timing import PUBLISH_EVERY_S, LoopTimingLog, layout_lab
 from hybrid_common.qos import STATUS_QOS
 
 LOOP_TIMING_TOPIC = 'loop_timing'
+
+if TYPE_CHECKING:  # the mixin below is listed before Node in a node's bases: its super() is a Node
+    _MixinBase = Node
+else:
+    _MixinBase = object
 
 
 class LoopTimingPublisher:
@@ -51,7 +57,7 @@ class LoopTimingPublisher:
         self._pub.wait_for_all_acked(Duration(seconds=timeout_s))
 
 
-class FlushesLoopTiming:
+class FlushesLoopTiming(_MixinBase):
     """Mixin for a node with a ``_timing`` (:class:`LoopTimingPublisher`, or None outside realtime):
     the rows not yet published go out, and are waited for, when the node is destroyed. List it
     before ``Node`` in the bases."""

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 from arm_sim.model import ArmModel
@@ -27,7 +26,7 @@ class TrackingGains:
     jacobian_damping: float = 1e-6
 
     @classmethod
-    def from_dict(cls, data: dict[str, Any], key: str = 'leader.gains') -> TrackingGains:
+    def from_dict(cls, data: object, key: str = 'leader.gains') -> TrackingGains:
         data = as_mapping(data, key)
         check_keys(data, key, {'K_p', 'K_d'}, {'jacobian_damping'})
         return cls(as_vector(data['K_p'], f'{key}.K_p', 6, positive=True),

@@ -14,7 +14,6 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 from arm_sim.contact import Wall, WallConfig
@@ -33,7 +32,7 @@ class SensorConfig:
     seed: int = 0
 
     @classmethod
-    def from_dict(cls, data: dict[str, Any], key: str = 'sensor') -> SensorConfig:
+    def from_dict(cls, data: object, key: str = 'sensor') -> SensorConfig:
         data = as_mapping(data, key)
         check_keys(data, key, set(), {'frame_id', 'noise_std', 'bias', 'cutoff_hz', 'seed'})
         frame_id = data.get('frame_id', 'follower_ft_sensor')
