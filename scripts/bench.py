@@ -93,15 +93,15 @@ def bench_control(repeats: int) -> dict[str, object]:
     W, 4.29-4.32: ``HybridController.compute``); ``control_step_with_leader_us`` adds the leader's
     X_l, Ẋ_l, Ẍ_l from its joint state (``LeaderObserver.motion``); ``safe_step_us`` is what the
     follower node calls per step (both, plus the safety layer's guards and saturation);
-    ``reference_*`` is the plain implementation of :mod:`hybrid_follower.reference` (every matrix
+    ``reference_*`` is the readable form of the law, :mod:`hybrid_follower.thesis_law` (every matrix
     formed) - the "before" figure, measured in the same run.
     """
     from dataclasses import replace
 
     from hybrid_follower.controllers import make_controller
     from hybrid_follower.hybrid import COMPARISON_CONTROLLERS
-    from hybrid_follower.reference import ReferenceHybrid, ReferenceObserver
     from hybrid_follower.safety import SafeController
+    from hybrid_follower.thesis_law import ThesisLaw, ThesisLeaderObserver
 
     sc = load_scenario('circle_step')
     sim = HeadlessSimulation(sc)
@@ -114,7 +114,7 @@ def bench_control(repeats: int) -> dict[str, object]:
     model, data = sim.model.model, sim.model.new_data()
     leader = sim.observer.motion(ql, qdl, qddl)
     law, observer = sim.controller, sim.observer
-    reference_law, reference_observer = ReferenceHybrid(sim.model, sc.follower.control), ReferenceObserver(sim.model)
+    reference_law, reference_observer = ThesisLaw(sim.model, sc.follower.control), ThesisLeaderObserver(sim.model)
     safe = SafeController(sim.model, sc.follower.control, observer, sc.robot.torque_limits, period=sc.control_period)
     leader_state = (ql, qdl, qddl)
 

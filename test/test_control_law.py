@@ -107,3 +107,39 @@ def test_hybrid_feeds_measured_force_forward_through_jacobian_transpose():
     out0 = HybridController(arm, sc.follower.control).compute(q, np.zeros(6), leader, 0 * f, 0 * f)
     jac = arm.jacobian(arm.new_data(), q)
     np.testing.assert_allclose(out.torque - out0.torque, jac.T @ f, atol=1e-9)
+
+
+@pytest.mark.parametrize('name', ['circle_step', 'position_exact'])
+def test_readable_law_closes_the_loop_to_task_acceleration_u(name):
+    """With the thesis law's τ (4.29) in the arm dynamics M q̈ + C q̇ + g + J^T F = τ (4.12), the task
+    acceleration is Ẍ = J_a q̈ + J̇_a q̇ = u (4.18) whatever F is (undamped J_a^-1: exact to round-off).
+    In pure position mode F is not fed forward, so it reaches Ẍ through W (4.16): Ẍ = u - W F."""
+    from dataclasses import replace
+
+    from arm_sim.model import ArmModel
+    from arm_sim.task_space import task_state
+    from hybrid_follower.hybrid import LeaderMotion
+    from hybrid_follower.thesis_law import hybrid_law
+    sc = load_scenario(name)
+    config = replace(sc.follower.control, jacobian_damping=0.0)
+    arm = ArmModel(sc.robot)
+    data = arm.new_data()
+    rng = np.random.default_rng(8)
+    q, qd = np.array([3.0, -2.88, 1.43, -1.51, 0.99, -3.0]), rng.normal(0, 0.5, 6)
+    leader = LeaderMotion(np.array([0.0, 0.8, 1.0, 0.0, 0.0, -np.pi]), rng.normal(0, 0.2, 6), rng.normal(0, 1.0, 6))
+    force, f_d = rng.normal(0, 5.0, 6), np.array([0.0, 10.0, 0.0, 0.0, 0.0, 0.0])
+    terms = arm.terms(data, q, qd)
+    out = hybrid_law(terms, qd, leader, force, f_d, config)
+    qdd = arm.forward_dynamics(data, q, qd, out.torque - terms.jacobian.T @ force)
+    state = task_state(terms, qd)
+    xdd = state.analytical_jacobian @ qdd + state.ja_dot_qdot
+    expected = out.u - (out.mobility @ force if config.controller == 'position' else 0.0)
+    np.testing.assert_allclose(xdd, expected, atol=1e-8)
+    # on the force axis, u is α_f = W K_fp F_e - K_fd Ẋ (4.32); elsewhere α_p (4.31)
+    g, axis = config.gains, 1
+    alpha_f = out.mobility[axis] @ (g.K_fp * out.force_error) - g.K_fd[axis] * out.velocity[axis]
+    alpha_p = leader.acceleration + g.K_pd * out.velocity_error + g.K_pp * out.pose_error
+    force_axis = config.effective_selection_force[axis] == 1
+    assert out.u[axis] == pytest.approx(alpha_f if force_axis else alpha_p[axis], abs=1e-12)
+    others = np.arange(6) != axis
+    np.testing.assert_allclose(out.u[others], alpha_p[others], rtol=0, atol=1e-12)

@@ -156,6 +156,30 @@ class TestEuler:
         omega = np.array([skew[2, 1], skew[0, 2], skew[1, 0]])
         np.testing.assert_allclose(b_matrix(theta) @ rates, omega, atol=1e-8)
 
+    def test_scalar_core_equals_the_matrix_forms(self, rng):
+        """The per-step floats (the fast kernel's) against B^-1, Ḃ and Θ̈ = B^-1 (ω̇ - Ḃ Θ̇) on arrays."""
+        from arm_sim.euler import (
+            b_dot_times,
+            b_inverse_entries,
+            b_inverse_times,
+            b_matrix_dot,
+            euler_acceleration_entries,
+            euler_trig,
+        )
+        for _ in range(50):
+            theta = np.array([rng.uniform(-np.pi, np.pi), rng.uniform(-1.5, 1.5), rng.uniform(-np.pi, np.pi)])
+            rates, omega_dot = rng.normal(size=3), rng.normal(size=3)
+            trig = euler_trig(*theta[:2])
+            cf, sf, ct, st, tt = trig
+            b_inv = b_matrix_inverse(theta)
+            np.testing.assert_allclose(b_inverse_entries(cf, sf, ct, tt),
+                                       b_inv[[0, 0, 1, 1, 2, 2], [0, 1, 0, 1, 0, 1]], rtol=0, atol=1e-12)
+            np.testing.assert_allclose(b_inverse_times(cf, sf, ct, tt, *omega_dot), b_inv @ omega_dot, atol=1e-12)
+            b_dot_rates = b_matrix_dot(theta, rates) @ rates
+            np.testing.assert_allclose(b_dot_times(cf, sf, ct, st, *rates), b_dot_rates, atol=1e-12)
+            np.testing.assert_allclose(euler_acceleration_entries(*trig, *rates, *omega_dot),
+                                       np.linalg.solve(b_matrix(theta), omega_dot - b_dot_rates), atol=1e-9)
+
     def test_wrap_angle_range(self):
         a = wrap_angle(np.array([-np.pi, np.pi, 3 * np.pi, -3 * np.pi + 1e-9, 0.0]))
         assert np.all(a > -np.pi) and np.all(a <= np.pi)

@@ -16,7 +16,6 @@ from hybrid_follower.safety import (
     MODE_HYBRID,
     MODE_POSITION,
     MODE_SAFE,
-    STATUS_LAYOUT,
     SafeController,
     SafetyParams,
     check_safety_parameter,
@@ -71,10 +70,27 @@ def test_nominal_steps_are_bit_identical_to_headless(reference):
     assert all(o.nominal and o.mode == MODE_HYBRID and o.flags == 0 for o in outs)
 
 
-def test_status_layout_keeps_the_analysed_indices():
-    assert STATUS_LAYOUT[25:31] == tuple(f'f_d{i}' for i in range(1, 7))
-    assert STATUS_LAYOUT[31:34] == ('mode', 'dropped', 'saturated')
-    assert len(STATUS_LAYOUT) == 54 and STATUS_LAYOUT[43] == 'flags'
+def test_status_report_keeps_every_value_the_analysis_reads_by_name():
+    from hybrid_common.validation import DROP_REASONS
+    from hybrid_follower.safety import FLAGS
+    from hybrid_follower.status import DIAGNOSTIC_KEYS, LEVEL_ERROR, LEVEL_OK, LEVEL_WARN, StatusReport
+    keys = set(DIAGNOSTIC_KEYS)
+    assert {'step', 'mode', 'flags', 'dropped', 'saturated_steps', 'leader_age_s', 'wrench_age_s'} <= keys
+    assert {f'dropped_{r}' for r in DROP_REASONS} | {f'{f}_steps' for f in FLAGS} <= keys
+    report = StatusReport(42, MODE_SAFE, FLAG['leader_stale'] | FLAG['saturated'],
+                          dict(zip(DROP_REASONS, range(9), strict=True)), dict(zip(FLAGS, range(10, 18), strict=True)),
+                          0.04, float('nan'))
+    values = dict(report.values())
+    assert list(values) == list(DIAGNOSTIC_KEYS)
+    assert (values['step'], values['mode'], values['flags']) == ('42', 'safe', 'leader_stale, saturated')
+    again = StatusReport.from_values(values)
+    assert (again.step, again.mode, again.flags, again.dropped_by_reason, again.flag_steps, again.leader_age_s) == (
+        42, MODE_SAFE, report.flags, report.dropped_by_reason, report.flag_steps, 0.04)
+    assert again.wrench_age_s != again.wrench_age_s  # NaN: no wrench yet
+    assert report.dropped == sum(range(9)) and report.saturated_steps == 17
+    assert report.level == LEVEL_WARN and report.message == 'safe: leader_stale, saturated'
+    assert replace(report, mode=MODE_FAULT).level == LEVEL_ERROR
+    assert replace(report, mode=MODE_HYBRID, flags=0).level == LEVEL_OK
 
 
 def test_leader_stale_holds_last_synchronized_pose_and_force(reference):

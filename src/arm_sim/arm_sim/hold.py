@@ -14,14 +14,19 @@ away from it (the safe direction).
 from __future__ import annotations
 
 import numpy as np
+import pinocchio as pin
 
 from arm_sim.model import ArmModel
 
-DEFAULT_STIFFNESS = 100.0  # 1/s²
-DEFAULT_DAMPING = 20.0  # 1/s
+DEFAULT_STIFFNESS = 100.0
+"""k_p of the joint hold [1/s²] (the plant watchdog's and the follower's ``hold_stiffness``): each joint
+a unit-mass spring of ω_n = 10 rad/s; k_p T² = 0.01 < 1 at the 10 ms period."""
+DEFAULT_DAMPING = 20.0
+"""k_d of the joint hold [1/s] (``hold_damping``): 2 √k_p, critically damped with :data:`DEFAULT_STIFFNESS`;
+k_d T = 0.2 < 2 at the 10 ms period."""
 
 
-def joint_hold_torque(model: ArmModel, data, q: np.ndarray, qd: np.ndarray, q_ref: np.ndarray | None = None,
+def joint_hold_torque(model: ArmModel, data: pin.Data, q: np.ndarray, qd: np.ndarray, q_ref: np.ndarray | None = None,
                       stiffness: float = DEFAULT_STIFFNESS, damping: float = DEFAULT_DAMPING) -> np.ndarray:
     """τ_hold (see the module docstring); ``q_ref`` None = hold where it is (pure damping)."""
     q = np.asarray(q, dtype=float)

@@ -33,16 +33,21 @@ def row_placement(row: DHRow) -> pin.SE3:
     return pin.SE3(rot, np.array([row.a * ct, row.a * st, row.d]))
 
 
+ZERO_LENGTH = 1e-12
+"""A link vector shorter than this [m] has no direction (O_{i-1} = O_i, e.g. link 5): the COM convention
+then looks one joint further (see the module docstring)."""
+
+
 def com_offsets(config: RobotConfig) -> list[np.ndarray]:
     """COM of each link in its joint frame, by the convention stated in the module docstring."""
     placements = [row_placement(r) for r in config.joint_rows]
     out = []
     for i, link in enumerate(config.links):
         toward = placements[i].translation.copy()
-        if np.linalg.norm(toward) < 1e-12 and i + 1 < N_JOINTS:
+        if np.linalg.norm(toward) < ZERO_LENGTH and i + 1 < N_JOINTS:
             toward = placements[i].act(placements[i + 1].translation)
         norm = np.linalg.norm(toward)
-        out.append(np.zeros(3) if norm < 1e-12 else link.com_distance * toward / norm)
+        out.append(np.zeros(3) if norm < ZERO_LENGTH else link.com_distance * toward / norm)
     return out
 
 

@@ -1,19 +1,29 @@
-"""Task-space quantities of the thesis: X = [p; Θ] (4.8), J_a (4.11), J̇_a q̇, W (4.17).
+"""Task-space quantities of the thesis: X = [p; Θ] (4.8), J_a (4.11), J̇_a q̇ (4.10), W (4.17).
 
-Pure numpy on top of :class:`arm_sim.model.ArmTerms`; no rclpy.
+Pure numpy on top of :class:`arm_sim.model.ArmTerms`; no rclpy. These are the array forms every
+task-space law uses (the leader's tracking law, the comparison laws, and the readable thesis law
+:mod:`hybrid_follower.thesis_law`); ``hybrid_follower.hybrid.HybridController`` has its own scalar
+fast path for the same quantities, tested against them.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import eigenpy
 import numpy as np
-import pinocchio as pin
 
-from arm_sim.euler import b_dot_times, b_matrix_inverse, euler_zyx, wrap_angle
+from arm_sim.euler import MIN_COS_THETA, b_dot_times, b_matrix_inverse, euler_zyx, wrap_angle
 from arm_sim.model import ArmTerms
+
+JACOBIAN_DAMPING = 1e-6
+"""Default γ of the damped pseudo-inverse J_a^T (J_a J_a^T + γ I)^-1 (thesis chapter 5; ``follower.jacobian_damping``).
+
+Along a direction of singular value σ it scales J_a^-1 by σ² / (σ² + γ) (1 - 1e-4 at σ = 0.1) and
+bounds its gain by 1/(2 √γ) = 500. It equals σ_s² of the follower safety layer's default kinematic
+guard (σ_s = 1e-3), which raises γ to at least σ_s²: with both defaults the guard only flags."""
 
 
 @dataclass
@@ -41,24 +51,39 @@ def euler_acceleration(theta: np.ndarray, theta_dot: np.ndarray, b_inverse: np.n
     return b_inverse @ np.array([omega_dot[0] - b0, omega_dot[1] - b1, omega_dot[2] - b2])
 
 
-def task_state(terms: ArmTerms, qd: np.ndarray, previous_euler: np.ndarray | None = None,
-               min_cos_theta: float = 1e-3) -> TaskState:
-    """X, Ẋ, J_a and J̇_a q̇ of the flange.
+def task_pose(position: np.ndarray, theta: np.ndarray) -> np.ndarray:
+    """X = [p; Θ] (4.8)."""
+    pose = np.empty(6)
+    pose[:3] = position
+    pose[3:] = theta
+    return pose
+
+
+def analytical_jacobian(jacobian: np.ndarray, b_inverse: np.ndarray) -> np.ndarray:
+    """J_a = diag(I, B^-1) J (4.11): rows [J_v; B^-1 J_ω]."""
+    return np.vstack((jacobian[:3], np.dot(b_inverse, jacobian[3:])))
+
+
+def analytical_jacobian_dot_times(jdot_qdot: np.ndarray, theta: np.ndarray, theta_dot: np.ndarray,
+                                  b_inverse: np.ndarray) -> np.ndarray:
+    """J̇_a q̇ = [J̇_v q̇; B^-1 (J̇_ω q̇ - Ḃ Θ̇)] (the q̇ term of 4.10: d/dt(B^-1 J_ω) q̇ from ω = B Θ̇)."""
+    out = jdot_qdot.copy()
+    out[3:] = euler_acceleration(theta, theta_dot, b_inverse, out[3:])
+    return out
+
+
+def task_state(terms: ArmTerms, qd: np.ndarray, previous_euler: Sequence[float] | np.ndarray | None = None,
+               min_cos_theta: float = MIN_COS_THETA) -> TaskState:
+    """X (4.8), Ẋ = J_a q̇ (4.9), J_a (4.11) and J̇_a q̇ (4.10) of the flange.
 
     Raises :class:`arm_sim.euler.EulerSingularityError` near θ = ±π/2.
     """
-    theta = euler_zyx(terms.rotation, previous_euler)
-    b_inv = b_matrix_inverse(theta, min_cos_theta)
-    jac = terms.jacobian
-    ja = np.vstack((jac[:3], np.dot(b_inv, jac[3:])))  # 4.11
-    velocity = ja @ qd  # Ẋ = [ṗ; Θ̇]
-    ja_dot_qdot = terms.jdot_qdot.copy()
-    # d/dt(B^-1 J_ω) q̇ = B^-1 (J̇_ω q̇ - Ḃ Θ̇)
-    ja_dot_qdot[3:] = euler_acceleration(theta, velocity[3:], b_inv, ja_dot_qdot[3:])
-    pose = np.empty(6)
-    pose[:3] = terms.position
-    pose[3:] = theta
-    return TaskState(pose, velocity, ja, ja_dot_qdot, b_inv)
+    theta = euler_zyx(terms.rotation, previous_euler)  # Θ from R (inverse of 4.4)
+    b_inv = b_matrix_inverse(theta, min_cos_theta)  # B^-1 (4.6)
+    ja = analytical_jacobian(terms.jacobian, b_inv)  # 4.11
+    velocity = ja @ qd  # Ẋ = [ṗ; Θ̇] (4.9)
+    ja_dot_qdot = analytical_jacobian_dot_times(terms.jdot_qdot, theta, velocity[3:], b_inv)
+    return TaskState(task_pose(terms.position, theta), velocity, ja, ja_dot_qdot, b_inv)
 
 
 def mobility_tensor(analytical_jacobian: np.ndarray, mass_matrix: np.ndarray, jacobian: np.ndarray) -> np.ndarray:
@@ -67,17 +92,6 @@ def mobility_tensor(analytical_jacobian: np.ndarray, mass_matrix: np.ndarray, ja
 
 
 _EYE6 = np.eye(6)
-
-
-def mobility_times(model: pin.Model, data: pin.Data, q: np.ndarray, terms: ArmTerms, analytical_jacobian: np.ndarray,
-                   vector: np.ndarray) -> np.ndarray:
-    """W v = J_a M^-1 J^T v (4.17) without forming W: M^-1 x is one articulated-body pass,
-    aba(q, 0, x + g) = M^-1 x (ABA at zero velocity returns M^-1 (τ - g)). ``data`` is scratch."""
-    x = terms.jacobian.T @ vector
-    return analytical_jacobian @ pin.aba(model, data, q, _ZERO6, x + terms.gravity)
-
-
-_ZERO6 = np.zeros(6)
 
 
 def damped_solve(matrix: np.ndarray, rhs: np.ndarray, damping: float) -> np.ndarray:
@@ -108,8 +122,8 @@ class RigidTransform:
 
 
 def leader_task_motion(rotation: np.ndarray, position: np.ndarray, twist: np.ndarray, accel: np.ndarray,
-                       transform: RigidTransform, previous_euler: np.ndarray | None = None,
-                       min_cos_theta: float = 1e-3) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                       transform: RigidTransform, previous_euler: Sequence[float] | np.ndarray | None = None,
+                       min_cos_theta: float = MIN_COS_THETA) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Leader X_l, Ẋ_l, Ẍ_l in the follower's world frame from its measured flange motion.
 
     ``twist`` = J q̇_l and ``accel`` = J q̈_l + J̇ q̇_l (classical) in the leader's base frame
@@ -140,5 +154,7 @@ def pose_error(reference: np.ndarray, pose: np.ndarray) -> np.ndarray:
 
 
 def inverse_dynamics_torque(terms: ArmTerms, state: TaskState, u: np.ndarray, damping: float) -> np.ndarray:
-    """τ = C q̇ + g + M J_a^-1 (u - J̇_a q̇) (4.29 without the force feed-forward; damped J_a^-1)."""
+    """τ = C q̇ + g + M J_a^-1 (u - J̇_a q̇): task-space inverse dynamics (4.13 without J^T u_f; damped J_a^-1).
+
+    With it the arm obeys Ẍ = u (4.18) in free space. The thesis law (4.29) adds J^T F."""
     return terms.nonlinear + terms.mass_matrix @ damped_solve(state.analytical_jacobian, u - state.ja_dot_qdot, damping)

@@ -44,7 +44,6 @@ from arm_sim.task_space import (
 )
 from hybrid_common.config import ConfigError, as_mapping, as_positive, as_vector, check_keys, load_yaml
 from hybrid_common.resources import config_dir
-from wall_sensor.sensor import sensor_to_world
 
 from hybrid_follower.hybrid import (
     ALL_CONTROLLERS,
@@ -54,6 +53,7 @@ from hybrid_follower.hybrid import (
     HybridOutput,
     LeaderMotion,
 )
+from hybrid_follower.thesis_law import force_error, velocity_error, world_force
 
 
 def controllers_file() -> Path:
@@ -231,12 +231,7 @@ class _TaskLaw:
 
     def _measure(self, q, qd, wrench, wrench_frame):
         terms = self.model.terms(self.data, q, qd)
-        if wrench_frame == 'sensor':
-            force = sensor_to_world(wrench, terms.rotation)
-        elif wrench_frame == 'world':
-            force = np.asarray(wrench, dtype=float)
-        else:
-            raise ValueError(f"wrench_frame: expected 'world' or 'sensor', got {wrench_frame!r}")
+        force = world_force(wrench, terms.rotation, wrench_frame)
         state = task_state(terms, qd, self._euler, self.config.min_cos_theta)
         self._euler = state.pose[3:]
         return terms, state, force
@@ -244,8 +239,8 @@ class _TaskLaw:
     def _errors(self, q, qd, leader: LeaderMotion, wrench, force_desired, wrench_frame):
         """Measurements plus the thesis's errors X_e (4.21), Ẋ_e (4.23), F_e (4.22)."""
         terms, state, force = self._measure(q, qd, wrench, wrench_frame)
-        return (terms, state, force, pose_error(leader.pose, state.pose), leader.velocity - state.velocity,
-                force_desired - force)
+        return (terms, state, force, pose_error(leader.pose, state.pose),
+                velocity_error(leader.velocity, state.velocity), force_error(force_desired, force))
 
     def _id(self, terms, state, u):
         return inverse_dynamics_torque(terms, state, u, self.config.jacobian_damping)

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 from hybrid_common.config import ConfigError, as_float, as_mapping, check_keys, choice
@@ -57,7 +56,7 @@ class ForceProfile:
         return cls(axis, ())
 
     @classmethod
-    def from_dict(cls, data: dict[str, Any], key: str = 'follower.force_reference') -> ForceProfile:
+    def from_dict(cls, data: object, key: str = 'follower.force_reference') -> ForceProfile:
         data = as_mapping(data, key)
         check_keys(data, key, {'axis', 'terms'})
         axis = AXES.index(choice(data['axis'], f'{key}.axis', AXES))

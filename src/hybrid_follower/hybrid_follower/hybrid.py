@@ -1,33 +1,46 @@
-"""The follower's hybrid force/motion synchronization controller (thesis 4.29-4.32).
+"""The follower's hybrid force/motion synchronization controller (thesis 4.29-4.32): the fast kernel.
 
     τ   = C q̇ + g + M J_a^-1 (u - J̇_a q̇) + J^T F          (4.29)
     u   = S_p α_p + S_f α_f                                   (4.30)
     α_p = Ẍ_l + K_pd Ẋ_e + K_pp X_e                          (4.31)
     α_f = W K_fp F_e - K_fd Ẋ,   W = J_a M^-1 J^T              (4.32, 4.17)
 
-X_e = X_l - X, Ẋ_e = Ẋ_l - Ẋ, F_e = F_d - F; X_l is the leader's *measured* pose mapped into the
-follower's world frame. F is the measured wrench the flange applies to the environment, world
-frame. J_a^-1 is the damped pseudo-inverse J_a^T (J_a J_a^T + γ I)^-1 (thesis chapter 5).
+The law reads equation by equation in :mod:`hybrid_follower.thesis_law` (the readable form, one
+function per equation, and the oracle of ``test/test_optimized_equivalence.py``). This module is the
+production path of the same law, written for speed (:class:`HybridController`, :class:`LeaderObserver`),
+with the configuration and the data types both forms share.
 
-Pure position mode (``controller: position``) is the thesis's: S_p = I, S_f = 0 and the force
-measurement is ignored entirely (no J^T F feed-forward).
+X_l is the leader's *measured* pose mapped into the follower's world frame. F is the measured wrench
+the flange applies to the environment, world frame. J_a^-1 is the damped pseudo-inverse
+J_a^T (J_a J_a^T + γ I)^-1 (thesis chapter 5). Pure position mode (``controller: position``) is the
+thesis's: S_p = I, S_f = 0 and the force measurement is ignored entirely (no J^T F feed-forward).
 """
 
 from __future__ import annotations
 
-import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
 import eigenpy
 import numpy as np
 import pinocchio as pin
-from arm_sim.euler import b_dot_times, checked_cos_theta, euler_zyx_entries, wrap_angle
+from arm_sim.euler import (
+    MIN_COS_THETA,
+    b_inverse_entries,
+    b_inverse_times,
+    euler_acceleration_entries,
+    euler_trig,
+    euler_zyx_entries,
+    wrap_angle,
+)
 from arm_sim.model import LWA, ArmModel
-from arm_sim.task_space import RigidTransform, leader_task_motion
+from arm_sim.task_space import JACOBIAN_DAMPING, RigidTransform, leader_task_motion
 from hybrid_common.config import ConfigError, as_mapping, as_positive, as_vector, check_keys, choice
 
-CONTROLLERS = ('hybrid_thesis', 'position')
+DEFAULT_CONTROLLER = 'hybrid_thesis'
+"""``follower.controller`` when a scenario does not name one: the thesis's law."""
+CONTROLLERS = (DEFAULT_CONTROLLER, 'position')
 # Laws it is compared with (hybrid_follower.controllers; build any of them with make_controller()).
 COMPARISON_CONTROLLERS = ('raibert_craig', 'yoshikawa', 'parallel', 'impedance', 'admittance')
 ALL_CONTROLLERS = CONTROLLERS + COMPARISON_CONTROLLERS
@@ -43,7 +56,7 @@ class HybridGains:
     K_fd: np.ndarray
 
     @classmethod
-    def from_dict(cls, data: dict[str, Any], key: str = 'follower.gains') -> HybridGains:
+    def from_dict(cls, data: object, key: str = 'follower.gains') -> HybridGains:
         data = as_mapping(data, key)
         check_keys(data, key, {'K_pp', 'K_pd', 'K_fp', 'K_fd'})
         return cls(*(as_vector(data[k], f'{key}.{k}', 6, positive=True) for k in ('K_pp', 'K_pd', 'K_fp', 'K_fd')))
@@ -53,9 +66,9 @@ class HybridGains:
 class HybridConfig:
     gains: HybridGains
     selection_force: np.ndarray  # diagonal of S_f (4.19): 1 = force-controlled axis
-    controller: str = 'hybrid_thesis'
-    jacobian_damping: float = 1e-6  # γ of the damped pseudo-inverse
-    min_cos_theta: float = 1e-3  # Euler-representation guard
+    controller: str = DEFAULT_CONTROLLER
+    jacobian_damping: float = JACOBIAN_DAMPING  # γ of the damped pseudo-inverse
+    min_cos_theta: float = MIN_COS_THETA  # Euler-representation guard (raise threshold)
     # Overrides of a comparison law's gains (merged over config/controllers.yaml); unused by HybridController.
     controller_params: dict[str, Any] | None = None
 
@@ -76,7 +89,7 @@ class HybridConfig:
         return np.zeros(6) if self.controller == 'position' else np.asarray(self.selection_force, dtype=float)
 
     @classmethod
-    def from_dict(cls, data: dict[str, Any], key: str = 'follower') -> HybridConfig:
+    def from_dict(cls, data: object, key: str = 'follower') -> HybridConfig:
         data = as_mapping(data, key)
         s_f = as_vector(data.get('selection_force'), f'{key}.selection_force', 6)
         if 'selection_position' in data:
@@ -88,9 +101,10 @@ class HybridConfig:
         if params is not None:
             params = dict(as_mapping(params, f'{key}.controller_params'))
         return cls(HybridGains.from_dict(data.get('gains'), f'{key}.gains'), s_f,
-                   choice(data.get('controller', 'hybrid_thesis'), f'{key}.controller', ALL_CONTROLLERS),
-                   as_positive(data.get('jacobian_damping', 1e-6), f'{key}.jacobian_damping', allow_zero=True),
-                   _min_cos_theta(data.get('min_cos_theta', 1e-3), f'{key}.min_cos_theta'),
+                   choice(data.get('controller', DEFAULT_CONTROLLER), f'{key}.controller', ALL_CONTROLLERS),
+                   as_positive(data.get('jacobian_damping', JACOBIAN_DAMPING), f'{key}.jacobian_damping',
+                               allow_zero=True),
+                   _min_cos_theta(data.get('min_cos_theta', MIN_COS_THETA), f'{key}.min_cos_theta'),
                    params)
 
 
@@ -127,17 +141,19 @@ class LeaderObserver:
     """Turns the leader's measured joint state into X_l, Ẋ_l, Ẍ_l (keeps its own Euler continuity).
 
     One forward-kinematics pass (q, q̇, q̈) of the leader's model gives the flange pose, twist and
-    classical acceleration; the Euler-rate conversion (4.5-4.6) is scalar math
+    classical acceleration J q̈ + J̇ q̇; the Euler-rate conversion (4.5-4.6) is scalar math
     (:func:`arm_sim.task_space.leader_task_motion` is the same computation on arrays, used when the
-    leader base is not the world frame).
+    leader base is not the world frame). The readable form, Ẍ_l = J_a q̈ + J̇_a q̇ from the full model
+    terms, is :func:`hybrid_follower.thesis_law.leader_motion`.
     """
 
-    def __init__(self, model: ArmModel, transform: RigidTransform | None = None, min_cos_theta: float = 1e-3) -> None:
+    def __init__(self, model: ArmModel, transform: RigidTransform | None = None,
+                 min_cos_theta: float = MIN_COS_THETA) -> None:
         self.model = model
         self.data = model.new_data()
         self.transform = transform or RigidTransform.identity()
         self.min_cos_theta = min_cos_theta
-        self._euler: np.ndarray | None = None
+        self._euler: np.ndarray | tuple[float, float, float] | None = None  # Θ of the last sample
 
     def motion(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> LeaderMotion:
         if not self.transform.is_identity:
@@ -153,33 +169,38 @@ class LeaderObserver:
         vx, vy, vz, w0, w1, w2 = pin.getFrameVelocity(model, data, fid, LWA).vector.tolist()
         ax, ay, az, a0, a1, a2 = pin.getFrameClassicalAcceleration(model, data, fid, LWA).vector.tolist()
         phi, theta, psi = euler_zyx_entries(r00, r10, r20, r21, r22, self._euler)
-        cf, sf, ct, st = _trig(phi, theta, self.min_cos_theta)
-        tt = st / ct
-        # Θ̇ = B^-1 ω (4.5), Θ̈ = B^-1 (ω̇ - Ḃ Θ̇)
-        dphi, dth, dpsi = cf * tt * w0 + sf * tt * w1 + w2, -sf * w0 + cf * w1, (cf * w0 + sf * w1) / ct
-        b0, b1, b2 = b_dot_times(cf, sf, ct, st, dphi, dth, dpsi)  # Ḃ Θ̇
-        e0, e1, e2 = a0 - b0, a1 - b1, a2 - b2
+        cf, sf, ct, st, tt = euler_trig(phi, theta, self.min_cos_theta)
+        dphi, dth, dpsi = b_inverse_times(cf, sf, ct, tt, w0, w1, w2)  # Θ̇ = B^-1 ω (4.5)
+        ddphi, ddth, ddpsi = euler_acceleration_entries(cf, sf, ct, st, tt, dphi, dth, dpsi, a0, a1, a2)  # Θ̈
         self._euler = (phi, theta, psi)
         return LeaderMotion(np.array((x, y, z, phi, theta, psi)), np.array((vx, vy, vz, dphi, dth, dpsi)),
-                            np.array((ax, ay, az, cf * tt * e0 + sf * tt * e1 + e2, -sf * e0 + cf * e1,
-                                      (cf * e0 + sf * e1) / ct)))
+                            np.array((ax, ay, az, ddphi, ddth, ddpsi)))
 
 
-def _trig(phi: float, theta: float, min_cos_theta: float) -> tuple[float, float, float, float]:
-    """cos φ, sin φ, cos θ (checked against the Euler singularity), sin θ."""
-    ct = checked_cos_theta(theta, min_cos_theta)
-    return math.cos(phi), math.sin(phi), ct, math.sin(theta)
+def _world_wrench(wrench: np.ndarray, wrench_frame: str, placement: list[list[float]]) -> np.ndarray:
+    """F in the world frame: ``wrench`` itself, or from the wrist sensor's reading F = -[R f_s; R m_s]
+    (R from ``placement``, the flange's homogeneous transform as nested lists)."""
+    if wrench_frame == 'sensor':
+        (r00, r01, r02, _), (r10, r11, r12, _), (r20, r21, r22, _), _ = placement
+        f0, f1, f2, m0, m1, m2 = wrench.tolist()
+        return np.array((-(r00 * f0 + r01 * f1 + r02 * f2), -(r10 * f0 + r11 * f1 + r12 * f2),
+                         -(r20 * f0 + r21 * f1 + r22 * f2), -(r00 * m0 + r01 * m1 + r02 * m2),
+                         -(r10 * m0 + r11 * m1 + r12 * m2), -(r20 * m0 + r21 * m1 + r22 * m2)))
+    if wrench_frame == 'world':
+        return np.array(wrench, dtype=float)
+    raise ValueError(f"wrench_frame: expected 'world' or 'sensor', got {wrench_frame!r}")
 
 
 class HybridController:
-    """Hybrid force/motion synchronization law of the thesis (see module docstring).
+    """Hybrid force/motion synchronization law of the thesis (see module docstring): the fast kernel.
 
-    :meth:`compute` is written for speed (it runs every 10 ms on every follower): one
-    ``computeAllTerms`` pass gives M, C q̇ + g, J and J̇ q̇ (the classical flange acceleration of that
-    pass, which runs at q̈ = 0); W K_fp F_e is M^-1 through the Cholesky factor of that M; the
-    damped J_a^-1 is one LLT solve; M y + C q̇ + g is one RNEA pass; the Euler (3-vector) algebra is
-    scalar. ``test/test_optimized_equivalence.py`` checks it against a plain implementation that
-    forms every matrix of 4.17 and 4.29 (round-off agreement over a whole scenario).
+    :meth:`compute` is :func:`hybrid_follower.thesis_law.hybrid_law` written for speed (it runs every
+    10 ms on every follower): one ``computeAllTerms`` pass gives M, C q̇ + g, J and J̇ q̇ (the classical
+    flange acceleration of that pass, which runs at q̈ = 0); W K_fp F_e is M^-1 through the Cholesky
+    factor of that M, without forming W; the damped J_a^-1 is one LLT solve; M y + C q̇ + g is one
+    RNEA pass; the Euler (3-vector) algebra is scalar (:mod:`arm_sim.euler`'s per-step core).
+    ``test/test_optimized_equivalence.py`` checks it against the readable form, which forms every
+    matrix of 4.17 and 4.29 (round-off agreement over whole scenarios).
     """
 
     def __init__(self, model: ArmModel, config: HybridConfig) -> None:
@@ -194,7 +215,7 @@ class HybridController:
         self._s_p = config.selection_position
         self._s_f = config.effective_selection_force
         self._use_force = config.controller != 'position'
-        self._euler: tuple[float, float, float] | None = None
+        self._euler: tuple[float, ...] | None = None
         self._k_pp, self._k_pd, self._k_fp = g.K_pp, g.K_pd, g.K_fp
         self._k_fd_f = self._s_f * g.K_fd  # S_f K_fd
         self._damping = config.jacobian_damping
@@ -205,12 +226,12 @@ class HybridController:
         self._euler_map[4, 5] = self._euler_map[5, 5] = 0.0
 
     @property
-    def previous_euler(self) -> tuple[float, float, float] | None:
+    def previous_euler(self) -> tuple[float, ...] | None:
         """Θ of the last step (the reference for Euler-angle continuity); None before the first."""
         return self._euler
 
     @previous_euler.setter
-    def previous_euler(self, value) -> None:
+    def previous_euler(self, value: Sequence[float] | np.ndarray | None) -> None:
         self._euler = None if value is None else tuple(float(v) for v in value)
 
     def reset(self) -> None:
@@ -220,40 +241,34 @@ class HybridController:
     def compute(self, q: np.ndarray, qd: np.ndarray, leader: LeaderMotion, wrench: np.ndarray,
                 force_desired: np.ndarray, wrench_frame: str = 'world') -> HybridOutput:
         """τ for the measured state. ``wrench`` is F in the world frame, or with
-        ``wrench_frame='sensor'`` the wrist sensor's reading (wrench on the sensor, flange frame)."""
+        ``wrench_frame='sensor'`` the wrist sensor's reading (wrench on the sensor, flange frame).
+
+        Where the operations differ from :func:`hybrid_follower.thesis_law.hybrid_law` (same law,
+        round-off apart): J_a is diag(I, B^-1) J as one 6x6 product; W K_fp F_e is J_a (M^-1 (J^T K_fp F_e))
+        without forming W; u is built in place (S_p, S_f are 0/1, so regrouping S_f (a - K_fd Ẋ) as
+        S_f a - (S_f K_fd) Ẋ is exact) and pure position mode skips α_f and J^T F; τ is one RNEA pass
+        M y + C q̇ + g with y = J_a^-1 (u - J̇_a q̇), then + J^T F.
+        """
         model, data, fid = self.model.model, self.data, self.model.flange_frame_id
         pin.computeAllTerms(model, data, q, qd)
         jac = pin.getFrameJacobian(model, data, fid, LWA)
-        (r00, r01, r02, px), (r10, r11, r12, py), (r20, r21, r22, pz), _ = \
-            pin.updateFramePlacement(model, data, fid).homogeneous.tolist()
+        placement = pin.updateFramePlacement(model, data, fid).homogeneous.tolist()
+        (r00, _, _, px), (r10, _, _, py), (r20, r21, r22, pz), _ = placement
         b0, b1, b2, b3, b4, b5 = pin.getFrameClassicalAcceleration(model, data, fid, LWA).vector.tolist()  # J̇ q̇
         phi, theta, psi = euler_zyx_entries(r00, r10, r20, r21, r22, self._euler)
-        cf, sf, ct, st = _trig(phi, theta, self.config.min_cos_theta)
-        tt = st / ct
+        cf, sf, ct, st, tt = euler_trig(phi, theta, self.config.min_cos_theta)
         t = self._euler_map  # diag(I, B^-1): J_a = diag(I, B^-1) J (4.11); constant entries set once
-        t[3, 3], t[3, 4], t[4, 3], t[4, 4], t[5, 3], t[5, 4] = cf * tt, sf * tt, -sf, cf, cf / ct, sf / ct
+        t[3, 3], t[3, 4], t[4, 3], t[4, 4], t[5, 3], t[5, 4] = b_inverse_entries(cf, sf, ct, tt)
         ja = np.dot(t, jac)
-        velocity = np.dot(ja, qd)  # Ẋ
+        velocity = np.dot(ja, qd)  # Ẋ = J_a q̇ (4.9)
         _, _, _, dphi, dth, dpsi = velocity.tolist()
-        c0, c1, c2 = b_dot_times(cf, sf, ct, st, dphi, dth, dpsi)  # Ḃ Θ̇
-        e0, e1, e2 = b3 - c0, b4 - c1, b5 - c2
-        # J̇_a q̇ = [J̇_v q̇; B^-1 (J̇_ω q̇ - Ḃ Θ̇)]
-        ja_dot_qdot = np.array((b0, b1, b2, cf * tt * e0 + sf * tt * e1 + e2, -sf * e0 + cf * e1,
-                                (cf * e0 + sf * e1) / ct))
+        e0, e1, e2 = euler_acceleration_entries(cf, sf, ct, st, tt, dphi, dth, dpsi, b3, b4, b5)
+        ja_dot_qdot = np.array((b0, b1, b2, e0, e1, e2))  # J̇_a q̇ = [J̇_v q̇; B^-1 (J̇_ω q̇ - Ḃ Θ̇)] (4.10)
         l0, l1, l2, l3, l4, l5 = leader.pose.tolist()
-        l3, l4, l5 = l3 - phi, l4 - theta, l5 - psi
-        pose = np.array((px, py, pz, phi, theta, psi))
+        pose = np.array((px, py, pz, phi, theta, psi))  # X (4.8)
         x_e = np.array((l0 - px, l1 - py, l2 - pz,  # 4.21, angles wrapped to (-π, π]
-                        wrap_angle(l3), wrap_angle(l4), wrap_angle(l5)))
-        if wrench_frame == 'sensor':  # F = -[R f_s; R m_s]
-            f0, f1, f2, m0, m1, m2 = wrench.tolist()
-            force = np.array((-(r00 * f0 + r01 * f1 + r02 * f2), -(r10 * f0 + r11 * f1 + r12 * f2),
-                              -(r20 * f0 + r21 * f1 + r22 * f2), -(r00 * m0 + r01 * m1 + r02 * m2),
-                              -(r10 * m0 + r11 * m1 + r12 * m2), -(r20 * m0 + r21 * m1 + r22 * m2)))
-        elif wrench_frame == 'world':
-            force = np.array(wrench, dtype=float)
-        else:
-            raise ValueError(f"wrench_frame: expected 'world' or 'sensor', got {wrench_frame!r}")
+                        wrap_angle(l3 - phi), wrap_angle(l4 - theta), wrap_angle(l5 - psi)))
+        force = _world_wrench(wrench, wrench_frame, placement)
         xd_e = leader.velocity - velocity  # 4.23
         f_e = force_desired - force  # 4.22
         u = leader.acceleration + self._k_pd * xd_e  # α_p (4.31)

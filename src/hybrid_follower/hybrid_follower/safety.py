@@ -43,19 +43,22 @@ Recovery is automatic: every step starts from the nominal law again.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields, replace
-from typing import Any
+from dataclasses import dataclass, replace
 
 import eigenpy
 import numpy as np
 from arm_sim.euler import EulerSingularityError
-from arm_sim.hold import DEFAULT_DAMPING, DEFAULT_STIFFNESS, joint_hold_torque
+from arm_sim.hold import joint_hold_torque
 from arm_sim.model import ArmModel
 from arm_sim.plant import saturate
-from hybrid_common.validation import DROP_REASONS, all_finite
+from hybrid_common.validation import all_finite
 
 from hybrid_follower.controllers import make_controller
 from hybrid_follower.hybrid import HybridConfig, HybridController, HybridOutput, LeaderMotion, LeaderObserver
+from hybrid_follower.safety_params import PARAMETER_DOCS as PARAMETER_DOCS  # re-exported: the safety API
+from hybrid_follower.safety_params import SafetyParams
+from hybrid_follower.safety_params import check_safety_parameter as check_safety_parameter
+from hybrid_follower.safety_params import safety_params_from as safety_params_from
 
 FLAGS: tuple[str, ...] = ('leader_stale', 'wrench_stale', 'state_stale', 'kinematic_singularity',
                           'euler_singularity', 'force_limit', 'non_finite', 'saturated')
@@ -66,97 +69,9 @@ MODE_HYBRID, MODE_OVERRIDE, MODE_POSITION, MODE_FAULT, MODE_SAFE = 0, 1, 2, 3, 4
 MODES = {MODE_HYBRID: 'hybrid', MODE_OVERRIDE: 'override', MODE_POSITION: 'position', MODE_FAULT: 'fault',
          MODE_SAFE: 'safe'}
 
-STATUS_LAYOUT: tuple[str, ...] = (
-    ('stamp_s',)
-    + tuple(f'x_e{i}' for i in range(1, 7)) + tuple(f'xd_e{i}' for i in range(1, 7))
-    + tuple(f'f_e{i}' for i in range(1, 7)) + tuple(f'f{i}' for i in range(1, 7))
-    + tuple(f'f_d{i}' for i in range(1, 7))
-    + ('mode', 'dropped', 'saturated')
-    + tuple(f'dropped_{r}' for r in DROP_REASONS)
-    + ('flags',)
-    + tuple(f'{f}_steps' for f in FLAGS)
-    + ('leader_age_s', 'wrench_age_s')
-)
-"""Names of the ``/<follower>/status`` entries, in order (documented in ``follower_node``)."""
-STATUS_INDEX = {name: i for i, name in enumerate(STATUS_LAYOUT)}
-STATUS_FD_SLICE = slice(25, 31)
-STATUS_DROPPED_INDEX = 32
-STATUS_SATURATED_INDEX = 33
-STATUS_REASONS_SLICE = slice(STATUS_INDEX[f'dropped_{DROP_REASONS[0]}'],
-                             STATUS_INDEX[f'dropped_{DROP_REASONS[-1]}'] + 1)
-STATUS_FLAGS_INDEX = STATUS_INDEX['flags']
-STATUS_FLAG_STEPS_SLICE = slice(STATUS_INDEX[f'{FLAGS[0]}_steps'], STATUS_INDEX[f'{FLAGS[-1]}_steps'] + 1)
-
 
 def flag_names(flags: int) -> list[str]:
     return [name for name in FLAGS if int(flags) & FLAG[name]]
-
-
-# --- parameters ----------------------------------------------------------------------------------
-
-@dataclass(frozen=True)
-class SafetyParams:
-    """Watchdog and guard parameters of the follower node (names = its ROS parameters)."""
-
-    leader_stale_periods: int = 3  # leader data older than this many control periods -> hold
-    wrench_stale_periods: int = 3  # wrench older -> force axes fall back
-    state_stale_periods: int = 3  # own state older (realtime watchdog) -> reported, no command
-    max_lead_periods: int = 10  # a stamp further ahead of the current step is 'stamp_future'
-    min_singular_value: float = 1e-3  # σ_s of the kinematic-singularity guard
-    euler_guard_cos: float = 0.02  # |cos θ| below this -> Euler guard
-    max_contact_force: float = 100.0  # N; |F| above -> back off
-    force_release_ratio: float = 0.8  # back-off ends when |F| < ratio * max_contact_force
-    hold_stiffness: float = DEFAULT_STIFFNESS  # 1/s², joint hold
-    hold_damping: float = DEFAULT_DAMPING  # 1/s, joint hold
-
-    @classmethod
-    def names(cls) -> tuple[str, ...]:
-        return tuple(f.name for f in fields(cls))
-
-
-_INT_PARAMS = {'leader_stale_periods', 'wrench_stale_periods', 'state_stale_periods', 'max_lead_periods'}
-_RATIO_PARAMS = {'force_release_ratio', 'euler_guard_cos'}
-_NONNEG_PARAMS = {'min_singular_value', 'hold_stiffness'}
-PARAMETER_DOCS = {
-    'leader_stale_periods': 'an integer >= 1 (control periods)',
-    'wrench_stale_periods': 'an integer >= 1 (control periods)',
-    'state_stale_periods': 'an integer >= 1 (control periods)',
-    'max_lead_periods': 'an integer >= 1 (control periods)',
-    'min_singular_value': 'a finite number >= 0 (0 disables the kinematic guard)',
-    'euler_guard_cos': 'a number in [0, 1) (0 = only the core singularity check)',
-    'max_contact_force': 'a finite positive number [N]',
-    'force_release_ratio': 'a number in (0, 1)',
-    'hold_stiffness': 'a finite number >= 0 [1/s^2]',
-    'hold_damping': 'a finite positive number [1/s]',
-}
-
-
-def check_safety_parameter(name: str, value: Any) -> str | None:
-    """None if ``value`` is valid for safety parameter ``name``, else the reason (naming it)."""
-    expected = PARAMETER_DOCS[name]
-    bad = f"parameter '{name}': expected {expected}, got {value!r}"
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        return bad
-    if name in _INT_PARAMS:
-        return None if isinstance(value, int) and value >= 1 else bad
-    if not math.isfinite(value):
-        return bad
-    if name == 'force_release_ratio':
-        return None if 0 < value < 1 else bad
-    if name == 'euler_guard_cos':
-        return None if 0 <= value < 1 else bad
-    if name in _NONNEG_PARAMS:
-        return None if value >= 0 else bad
-    return None if value > 0 else bad
-
-
-def safety_params_from(values: dict[str, Any]) -> SafetyParams:
-    """Validated :class:`SafetyParams` (unknown names raise KeyError; bad values ValueError)."""
-    for name, value in values.items():
-        reason = check_safety_parameter(name, value)
-        if reason:
-            raise ValueError(reason)
-    return replace(SafetyParams(), **{k: (int(v) if k in _INT_PARAMS else float(v)) for k, v in values.items()})
 
 
 # --- one step --------------------------------------------------------------------------------
@@ -175,13 +90,39 @@ class StepOutput:
 
 
 _NAN6 = np.full(6, np.nan)
+_DEFAULT_PARAMS = SafetyParams()
+_FAULT_FLAGS = FLAG['euler_singularity'] | FLAG['non_finite']
+"""Flags that count as a fault (``SafeController.faults``); a first step with one sets no ``q_safe``."""
+
+
+@dataclass(slots=True)
+class _Step:
+    """What one :meth:`SafeController.step` has decided so far; each stage reads it and adds to it."""
+
+    force_desired: np.ndarray  # F_d the law gets: the caller's until a hold or limit replaces it
+    wrench_ok: bool  # a wrench sample was given
+    force_mode: bool  # the law uses F (every law but pure position mode)
+    flags: int = 0
+    leader: LeaderMotion | None = None  # X_l, Ẋ_l, Ẍ_l the law gets
+    leader_held: bool = False  # ``leader`` is the held pose (or None), not this step's sample
+    damping: float = 0.0  # γ the law uses
+    fallback_force_axes: bool = False  # stale wrench: the force axes hold their pose by position control
+    joint_hold: bool = False  # the command is the joint hold, not the law's
+    result: HybridOutput | None = None  # the law's output, if it was evaluated
+    torque: np.ndarray | None = None  # the command
 
 
 class SafeController:
-    """The hybrid law with the safety layer (see the module docstring)."""
+    """The hybrid law with the safety layer (see the module docstring; parameters:
+    :class:`hybrid_follower.safety_params.SafetyParams`).
 
-    def __init__(self, model: ArmModel, config: HybridConfig, observer: LeaderObserver,
-                 limits: np.ndarray | None, params: SafetyParams = SafetyParams(), period: float | None = None) -> None:
+    :meth:`step` runs five stages on one :class:`_Step` record: the leader reference, the force limit,
+    the fallback plan, the command (the law or the joint hold, then the torque limits) and the
+    bookkeeping that later steps fall back to.
+    """
+
+    def __init__(self, model: ArmModel, config: HybridConfig, observer: LeaderObserver, limits: np.ndarray | None,
+                 params: SafetyParams = _DEFAULT_PARAMS, period: float | None = None) -> None:
         """``period``: the control period the comparison laws' integrators use (default 10 ms)."""
         self.model = model
         self.period = period
@@ -189,7 +130,7 @@ class SafeController:
         self.limits = limits
         self.params = params
         self._data = model.new_data()
-        self._euler: np.ndarray | None = None
+        self._euler: tuple[float, ...] | np.ndarray | None = None  # Θ of the last step, shared by every law
         self._laws: dict[tuple[str, float], HybridController] = {}
         self.set_config(config)
         self.leader_hold: LeaderMotion | None = None  # last synchronized leader motion
@@ -249,126 +190,156 @@ class SafeController:
              wrench: np.ndarray | None, force_desired: np.ndarray, override: bool = False) -> StepOutput:
         """One control step. ``leader_state`` = (q_l, q̇_l, q̈_l) or None (stale), ``wrench`` = the
         sensor reading (sensor frame) or None (stale), ``force_desired`` = F_d(t) (override applied)."""
-        p = self.params
-        flags = 0
-        f_d = force_desired
+        s = _Step(force_desired, wrench is not None, self.config.controller != 'position')
+        self._leader_reference(s, leader_state, override)
+        self._force_limit(s, wrench)
+        self._fallback_plan(s, q)
+        self._command(s, q, qd, wrench)
+        self._bookkeeping(s, q)
+        return self._output(s, force_desired, override)
 
-        # 1. leader motion X_l, Ẋ_l, Ẍ_l (or the hold of the last synchronized pose)
-        leader = None
+    def _leader_reference(self, s: _Step, leader_state: tuple[np.ndarray, np.ndarray, np.ndarray] | None,
+                          override: bool) -> None:
+        """1. X_l, Ẋ_l, Ẍ_l from the leader sample, or (missing, Euler band, non-finite) the last
+        synchronized pose at rest, with the F_d used then unless an override sets it."""
         if leader_state is None:
-            flags |= FLAG['leader_stale']
+            s.flags |= FLAG['leader_stale']
         else:
-            try:
-                leader = self.observer.motion(*leader_state)
-            except EulerSingularityError:
-                flags |= FLAG['euler_singularity']
-            else:
-                if not all_finite(leader.pose, leader.velocity, leader.acceleration):
-                    flags |= FLAG['non_finite']
-                    leader = None
-                elif not self._cos_ok(leader.pose[4]):
-                    flags |= FLAG['euler_singularity']
-                    leader = None
-        leader_held = leader is None
-        if leader_held:
+            s.leader = self._observe(s, leader_state)
+        s.leader_held = s.leader is None
+        if s.leader_held:
             if self.leader_hold is not None:
-                hold = self.leader_hold
-                leader = LeaderMotion(hold.pose.copy(), np.zeros(6), np.zeros(6))
+                s.leader = LeaderMotion(self.leader_hold.pose.copy(), np.zeros(6), np.zeros(6))
             if self.force_desired_hold is not None and not override:
-                f_d = self.force_desired_hold.copy()
+                s.force_desired = self.force_desired_hold.copy()
 
-        # 2. contact-force limit (|F| = |f| in any frame, so the sensor reading is enough)
+    def _observe(self, s: _Step, leader_state: tuple[np.ndarray, np.ndarray, np.ndarray]) -> LeaderMotion | None:
+        """The leader's motion, or None (flagged) if it is singular, non-finite or in the Euler band."""
+        try:
+            leader = self.observer.motion(*leader_state)
+        except EulerSingularityError:
+            s.flags |= FLAG['euler_singularity']
+            return None
+        if not all_finite(leader.pose, leader.velocity, leader.acceleration):
+            s.flags |= FLAG['non_finite']
+            return None
+        if not self._cos_ok(leader.pose[4]):
+            s.flags |= FLAG['euler_singularity']
+            return None
+        return leader
+
+    def _force_limit(self, s: _Step, wrench: np.ndarray | None) -> None:
+        """2. The contact-force limit, with hysteresis (|F| = |f| in any frame, so the sensor reading
+        is enough): while backing off, F_d's force part is 0 (laws that use F); |F_d| is clipped to the limit."""
+        p = self.params
         if wrench is not None:
             magnitude = math.hypot(*wrench[:3].tolist())
             if magnitude > p.max_contact_force:
                 self.backing_off = True
             elif magnitude < p.force_release_ratio * p.max_contact_force:
                 self.backing_off = False
-        force_mode = self.config.controller != 'position'
         if self.backing_off:
-            flags |= FLAG['force_limit']
-            if force_mode:
-                f_d = f_d.copy()
-                f_d[:3] = 0.0
-        norm_fd = math.hypot(*f_d[:3].tolist())
+            s.flags |= FLAG['force_limit']
+            if s.force_mode:
+                s.force_desired = s.force_desired.copy()
+                s.force_desired[:3] = 0.0
+        norm_fd = math.hypot(*s.force_desired[:3].tolist())
         if norm_fd > p.max_contact_force:
-            flags |= FLAG['force_limit']
-            f_d = f_d.copy()
-            f_d[:3] *= p.max_contact_force / norm_fd
+            s.flags |= FLAG['force_limit']
+            s.force_desired = s.force_desired.copy()
+            s.force_desired[:3] *= p.max_contact_force / norm_fd
 
-        # 3. the law
-        damping = self.config.jacobian_damping
+    def _fallback_plan(self, s: _Step, q: np.ndarray) -> None:
+        """3. What runs: γ raised near a kinematic singularity; with a stale wrench the force axes hold
+        their pose at the last wrench; the joint hold if there is no leader pose or never was a wrench."""
+        p = self.params
+        s.damping = self.config.jacobian_damping
         if p.min_singular_value > 0 and self.near_singular(q):
-            flags |= FLAG['kinematic_singularity']
-            damping = max(damping, p.min_singular_value ** 2)
-        wrench_ok = wrench is not None
-        if not wrench_ok:
-            flags |= FLAG['wrench_stale']
-        result = None
-        joint_hold = leader is None  # no synchronized pose yet
-        fallback_force_axes = not wrench_ok and force_mode
-        if fallback_force_axes and self.force_pose is None:
-            joint_hold = True  # never had a wrench: nothing to hold the force axes at
-        if not joint_hold:
-            try:
-                if fallback_force_axes:
-                    s_f = self.config.effective_selection_force.astype(bool)
-                    reference = LeaderMotion(np.where(s_f, self.force_pose, leader.pose),
-                                             np.where(s_f, 0.0, leader.velocity),
-                                             np.where(s_f, 0.0, leader.acceleration))
-                    result = self._compute(self._law('position', damping), q, qd, reference, np.zeros(6), f_d)
-                else:
-                    result = self._compute(self._law(self.config.controller, damping), q, qd, leader,
-                                           wrench if wrench_ok else np.zeros(6), f_d, wrench_frame='sensor')
-            except EulerSingularityError:
-                flags |= FLAG['euler_singularity']
-                joint_hold = True
-            except (np.linalg.LinAlgError, FloatingPointError, ZeroDivisionError):  # e.g. γ = 0 at a singularity
-                flags |= FLAG['non_finite']
-                joint_hold = True
-                result = None
-            else:
-                if not all_finite(result.torque):
-                    flags |= FLAG['non_finite']
-                    joint_hold = True
-                elif not self._cos_ok(result.pose[4]):
-                    flags |= FLAG['euler_singularity']
-                    joint_hold = True
-                elif self.backing_off and not force_mode:
-                    joint_hold = True  # pure position mode: back off to the last configuration under the limit
-        if joint_hold:
-            torque = self.joint_hold(q, qd)
-            if not all_finite(torque):
-                flags |= FLAG['non_finite']
-                torque = None
-        else:
-            torque = result.torque
+            s.flags |= FLAG['kinematic_singularity']
+            s.damping = max(s.damping, p.min_singular_value ** 2)
+        if not s.wrench_ok:
+            s.flags |= FLAG['wrench_stale']
+        s.joint_hold = s.leader is None  # no synchronized pose yet
+        s.fallback_force_axes = not s.wrench_ok and s.force_mode
+        if s.fallback_force_axes and self.force_pose is None:
+            s.joint_hold = True  # never had a wrench: nothing to hold the force axes at
 
-        # 4. limits and bookkeeping
-        if torque is not None:
-            torque, clipped = saturate(torque, self.limits)
+    def _command(self, s: _Step, q: np.ndarray, qd: np.ndarray, wrench: np.ndarray | None) -> None:
+        """4. The law, or the joint hold where it cannot run or its output is unusable; then the torque limits."""
+        if not s.joint_hold:
+            self._run_law(s, q, qd, wrench)
+        if s.joint_hold or s.result is None:  # (no result without the joint hold: the law ran or raised)
+            s.torque = self.joint_hold(q, qd)
+            if not all_finite(s.torque):
+                s.flags |= FLAG['non_finite']
+                s.torque = None
+        else:
+            s.torque = s.result.torque
+        if s.torque is not None:
+            s.torque, clipped = saturate(s.torque, self.limits)
             if clipped:
-                flags |= FLAG['saturated']
+                s.flags |= FLAG['saturated']
                 self.saturated += 1
-        nominal = (torque is not None and not joint_hold and not leader_held and not fallback_force_axes
-                   and f_d is force_desired and damping == self.config.jacobian_damping)
-        if result is not None and not joint_hold:
-            if not leader_held:
-                self.leader_hold = leader
-                self.force_desired_hold = np.array(f_d, dtype=float)
-            if wrench_ok:
-                self.force_pose = result.pose.copy()
+
+    def _run_law(self, s: _Step, q: np.ndarray, qd: np.ndarray, wrench: np.ndarray | None) -> None:
+        """The law on the planned reference; falls back to the joint hold (flagged) when it raises, its
+        torque is non-finite or the follower is in the Euler band, and in pure position mode while backing off."""
+        try:
+            s.result = self._evaluate_law(s, q, qd, wrench)
+        except EulerSingularityError:
+            s.flags |= FLAG['euler_singularity']
+            s.joint_hold = True
+        except (np.linalg.LinAlgError, FloatingPointError, ZeroDivisionError):  # e.g. γ = 0 at a singularity
+            s.flags |= FLAG['non_finite']
+            s.joint_hold = True
+            s.result = None
+        else:
+            if not all_finite(s.result.torque):
+                s.flags |= FLAG['non_finite']
+                s.joint_hold = True
+            elif not self._cos_ok(s.result.pose[4]):
+                s.flags |= FLAG['euler_singularity']
+                s.joint_hold = True
+            elif self.backing_off and not s.force_mode:
+                s.joint_hold = True  # pure position mode: back off to the last configuration under the limit
+
+    def _evaluate_law(self, s: _Step, q: np.ndarray, qd: np.ndarray, wrench: np.ndarray | None) -> HybridOutput:
+        leader = s.leader
+        assert leader is not None  # the plan holds the joints without a leader pose
+        if s.fallback_force_axes:  # position control everywhere; the force axes hold the pose at the last wrench
+            force_pose = self.force_pose
+            assert force_pose is not None  # the plan holds the joints if there never was a wrench
+            s_f = self.config.effective_selection_force.astype(bool)
+            reference = LeaderMotion(np.where(s_f, force_pose, leader.pose), np.where(s_f, 0.0, leader.velocity),
+                                     np.where(s_f, 0.0, leader.acceleration))
+            return self._compute(self._law('position', s.damping), q, qd, reference, np.zeros(6), s.force_desired)
+        return self._compute(self._law(self.config.controller, s.damping), q, qd, leader,
+                             wrench if s.wrench_ok else np.zeros(6), s.force_desired, wrench_frame='sensor')
+
+    def _bookkeeping(self, s: _Step, q: np.ndarray) -> None:
+        """5. What later steps fall back to (the last synchronized leader pose and F_d, the pose at the
+        last wrench, the last safe configuration ``q_safe``) and the counters."""
+        if s.result is not None and not s.joint_hold:
+            if not s.leader_held:
+                self.leader_hold = s.leader
+                self.force_desired_hold = np.array(s.force_desired, dtype=float)
+            if s.wrench_ok:
+                self.force_pose = s.result.pose.copy()
             if not self.backing_off:
                 self.q_safe = np.array(q, dtype=float)
-        elif self.q_safe is None and not flags & (FLAG['euler_singularity'] | FLAG['non_finite']):
+        elif self.q_safe is None and not s.flags & _FAULT_FLAGS:
             self.q_safe = np.array(q, dtype=float)  # first step, no data yet: hold where it started
-        if flags & (FLAG['euler_singularity'] | FLAG['non_finite']):
+        if s.flags & _FAULT_FLAGS:
             self.faults += 1
         for name in FLAGS:
-            if flags & FLAG[name]:
+            if s.flags & FLAG[name]:
                 self.flag_steps[name] += 1
 
-        if torque is None:
+    def _output(self, s: _Step, force_desired: np.ndarray, override: bool) -> StepOutput:
+        """The step's result: the command, the mode and the errors (NaN where the law did not give the command)."""
+        nominal = (s.torque is not None and not s.joint_hold and not s.leader_held and not s.fallback_force_axes
+                   and s.force_desired is force_desired and s.damping == self.config.jacobian_damping)
+        if s.torque is None:
             mode = MODE_FAULT
         elif not nominal:
             mode = MODE_SAFE
@@ -376,9 +347,10 @@ class SafeController:
             mode = MODE_POSITION
         else:
             mode = MODE_OVERRIDE if override else MODE_HYBRID
-        if result is None or joint_hold:
+        if s.result is None or s.joint_hold:
             x_e = xd_e = f_e = force = _NAN6
         else:
-            x_e, xd_e = result.pose_error, result.velocity_error
-            f_e, force = (result.force_error, result.force) if wrench_ok else (_NAN6, _NAN6)
-        return StepOutput(torque, mode, flags, x_e, xd_e, f_e, force, np.asarray(f_d, dtype=float), nominal)
+            x_e, xd_e = s.result.pose_error, s.result.velocity_error
+            f_e, force = (s.result.force_error, s.result.force) if s.wrench_ok else (_NAN6, _NAN6)
+        return StepOutput(s.torque, mode, s.flags, x_e, xd_e, f_e, force, np.asarray(s.force_desired, dtype=float),
+                          nominal)

@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 from arm_sim.model import ArmModel
 from arm_sim.robot_config import RobotConfig
-from arm_sim.task_space import inverse_dynamics_torque, pose_error, task_state
+from arm_sim.task_space import JACOBIAN_DAMPING, inverse_dynamics_torque, pose_error, task_state
 from arm_sim.trajectory import Trajectory
 from arm_sim.world import load_world
 from hybrid_common.config import ConfigError, as_mapping, as_positive, as_vector, check_keys
@@ -23,7 +23,7 @@ from hybrid_common.config import ConfigError, as_mapping, as_positive, as_vector
 class TrackingGains:
     K_p: np.ndarray
     K_d: np.ndarray
-    jacobian_damping: float = 1e-6
+    jacobian_damping: float = JACOBIAN_DAMPING
 
     @classmethod
     def from_dict(cls, data: object, key: str = 'leader.gains') -> TrackingGains:
@@ -31,7 +31,8 @@ class TrackingGains:
         check_keys(data, key, {'K_p', 'K_d'}, {'jacobian_damping'})
         return cls(as_vector(data['K_p'], f'{key}.K_p', 6, positive=True),
                    as_vector(data['K_d'], f'{key}.K_d', 6, positive=True),
-                   as_positive(data.get('jacobian_damping', 1e-6), f'{key}.jacobian_damping', allow_zero=True))
+                   as_positive(data.get('jacobian_damping', JACOBIAN_DAMPING), f'{key}.jacobian_damping',
+                               allow_zero=True))
 
 
 class TrackingController:
