@@ -26,17 +26,18 @@ from geometry_msgs.msg import WrenchStamped
 from hybrid_bringup.headless import TIMESERIES_COLUMNS, HeadlessSimulation
 from hybrid_bringup.scenario import load_scenario
 from hybrid_common.conversions import joint_state, set_wrench
+from hybrid_common.graph import DIAGNOSTICS, STATUS_TOPICS
 from hybrid_common.parameters import ParameterError
-from hybrid_common.qos import COMMAND_QOS, SENSOR_QOS, STATE_QOS, STATUS_QOS
+from hybrid_common.qos import COMMAND_QOS, SENSOR_QOS, STATE_QOS
 from hybrid_common.stamps import stamp_from_ns, step_index
 from hybrid_common.validation import DROP_REASONS
 from hybrid_follower.follower_node import FollowerNode
-from hybrid_follower.safety import FLAG, MODE_FAULT, MODE_HYBRID, MODE_SAFE, STATUS_INDEX
+from hybrid_follower.safety import FLAG, MODE_FAULT, MODE_HYBRID, MODE_SAFE
+from hybrid_follower.status import StatusReport
 from hybrid_leader.leader_node import LeaderNode
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 from wall_sensor.sensor import ForceTorqueSensor
 from wall_sensor.sensor_node import WallSensorNode
@@ -79,11 +80,16 @@ class Driver:
         }
         self.commands: dict[int, np.ndarray] = {}
         self.command_count = 0
-        self.status: list[np.ndarray] = []
+        self.status: list[StatusReport] = []  # the follower's diagnostics reports, in arrival order
+        self.typed: dict[str, dict[int, object]] = {spec.name: {} for spec in STATUS_TOPICS}
         self._subs = [
             n.create_subscription(JointState, '/follower/joint_command', self._on_command, COMMAND_QOS),
-            n.create_subscription(Float64MultiArray, '/follower/status',
-                                  lambda m: self.status.append(np.array(m.data)), STATUS_QOS)]
+            n.create_subscription(DIAGNOSTICS.msg_type, DIAGNOSTICS.name, self._on_diagnostics, DIAGNOSTICS.profile)]
+        for spec in STATUS_TOPICS:
+            self._subs.append(n.create_subscription(
+                spec.msg_type, spec.in_namespace('follower'),
+                lambda m, name=spec.name: self.typed[name].__setitem__(step_index(m.header.stamp, 0.01), m),
+                spec.profile))
         self.executor = SingleThreadedExecutor(context=ctx)
         for node in (*nodes, self.node):
             self.executor.add_node(node)
@@ -105,12 +111,23 @@ class Driver:
                 return True
         return until()
 
+    def _on_diagnostics(self, msg):
+        for status in msg.status:
+            if status.hardware_id == 'follower':
+                self.status.append(StatusReport.from_values({kv.key: kv.value for kv in status.values}))
+
     def status_for(self, k, timeout=3.0):
-        """The newest status of step k (waits for it; a command is published before its status)."""
-        def find():
-            return next((st for st in reversed(self.status) if round(st[0] / 0.01) == k), None)
-        assert self.spin(lambda: find() is not None, timeout), f'no status for step {k}'
-        return find()
+        """The follower's report as of step k: the newest one about a step <= k that is not an own-state
+        watchdog report. Reports come on every change of mode, flags or a counter and at least once a
+        second, in step order: once one about step k or later is here, every earlier one is."""
+        assert self.spin(lambda: any(r.step >= k for r in self.status), timeout), f'no report up to step {k}'
+        return next(r for r in reversed(self.status) if r.step <= k and not r.flags & FLAG['state_stale'])
+
+    def force_at(self, k, timeout=3.0):
+        """F (world) that the follower published for step k."""
+        assert self.spin(lambda: k in self.typed['force'], timeout), f'no force for step {k}'
+        f = self.typed['force'][k].wrench.force
+        return np.array([f.x, f.y, f.z])
 
     def wait_matched(self, topics=('leader', 'leader_full', 'follower', 'wrench')):
         assert self.spin(lambda: all(self.pub[t].get_subscription_count() > 0 for t in topics), 10.0)
@@ -169,8 +186,14 @@ def follower_node(ctx, *extra):
     return FollowerNode(context=ctx, parameter_overrides=[Parameter('scenario_file', value=SCENARIO), *extra])
 
 
-def status_value(status, name):
-    return status[STATUS_INDEX[name]]
+def status_value(report, key):
+    """A diagnostic value by its key (mode and flags as numbers, counters as integers, ages in s)."""
+    if key == 'mode':
+        return report.mode
+    if key == 'flags':
+        return report.flags
+    value = dict(report.values())[key]
+    return float(value) if key.endswith('_s') else int(value)
 
 
 # --- bad messages (validation rows) ----------------------------------------------------------
@@ -272,7 +295,7 @@ def test_lockstep_wrench_stale_by_stamps_force_axes_fall_back(context, reference
         assert d.spin(lambda: 48 in d.commands)
         s = d.status_for(48)
         assert status_value(s, 'mode') == MODE_SAFE and int(status_value(s, 'flags')) == FLAG['wrench_stale']
-        assert math.isnan(status_value(s, 'f2'))  # F unknown
+        assert math.isnan(d.force_at(48)[1])  # F unknown
         assert np.all(np.isfinite(d.commands[48]))
         d.step(49)
         assert d.spin(lambda: 49 in d.commands)

@@ -22,7 +22,8 @@ PERIOD_NS = 10_000_000
 STORE = get_typestore(Stores.ROS2_JAZZY)
 LOOP_TOPICS = ['/clock', '/leader/joint_states', '/leader/joint_state_full', '/leader/joint_command',
                '/follower/joint_states', '/follower/joint_state_full', '/follower/wrench', '/follower/joint_command',
-               '/follower/status']
+               '/follower/force', '/follower/force_desired', '/follower/force_error', '/follower/pose_error',
+               '/follower/velocity_error']  # one message per step each (the typed status: one per computed step)
 
 
 def start_run(out: Path, duration: float = 20.0) -> subprocess.Popen:
@@ -87,12 +88,8 @@ def steps_by_topic(bag: Path) -> dict[str, list[int]]:
     with Reader(bag) as reader:
         for conn, _ts, raw in reader.messages():
             msg = STORE.deserialize_cdr(raw, conn.msgtype)
-            if conn.topic == '/clock':
-                k = (msg.clock.sec * 10**9 + msg.clock.nanosec) // PERIOD_NS
-            elif hasattr(msg, 'header'):
-                k = (msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec) // PERIOD_NS
-            else:
-                k = round(msg.data[0] / 0.01)
+            stamp = msg.clock if conn.topic == '/clock' else msg.header.stamp
+            k = (stamp.sec * 10**9 + stamp.nanosec) // PERIOD_NS
             out.setdefault(conn.topic, []).append(k)
     return out
 
@@ -101,7 +98,7 @@ def assert_contiguous_up_to(steps: dict[str, list[int]], last: int) -> None:
     """Every loop topic holds every step 0..last exactly once (nothing lost before the fault).
 
     ``last`` is the step before the last command: a node stopped or killed between publishing the
-    command and the status of a step legitimately leaves that one step incomplete.
+    command and the typed status of a step legitimately leaves that one step incomplete.
     """
     for topic in LOOP_TOPICS:
         have = sorted(k for k in steps.get(topic, []) if k <= last)

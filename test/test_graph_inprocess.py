@@ -25,16 +25,18 @@ from arm_sim.plant_node import PlantNode
 from geometry_msgs.msg import WrenchStamped
 from hybrid_bringup.headless import TIMESERIES_COLUMNS, HeadlessSimulation
 from hybrid_bringup.scenario import load_scenario, resolve_scenario_path
+from hybrid_common.graph import DIAGNOSTICS, STATUS_TOPICS
 from hybrid_common.parameters import ParameterError
-from hybrid_common.qos import COMMAND_QOS, STATE_QOS, STATUS_QOS, TARGET_QOS
-from hybrid_common.stamps import step_index
-from hybrid_follower.follower_node import STATUS_LAYOUT, FollowerNode
+from hybrid_common.qos import COMMAND_QOS, STATE_QOS, TARGET_QOS
+from hybrid_common.stamps import step_index, step_stamp
+from hybrid_follower.follower_node import FollowerNode
+from hybrid_follower.safety import MODE_HYBRID
+from hybrid_follower.status import StatusReport
 from hybrid_leader.leader_node import LeaderNode
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray
 from wall_sensor.sensor_node import WallSensorNode
 
 REALTIME_SCENARIO = Path(__file__).resolve().parents[1] / 'config' / 'scenarios' / 'extra' / 'circle_step_near.yaml'
@@ -49,32 +51,45 @@ QD = slice(COL['qd1'], COL['qd6'] + 1)
 TAU = slice(COL['tau1'], COL['tau6'] + 1)
 QL = slice(COL['ql1'], COL['ql6'] + 1)
 QDL = slice(COL['qdl1'], COL['qdl6'] + 1)
+FD = slice(COL['fdx'], COL['mdz'] + 1)
 
 
 class Recorder(Node):
-    """Collects every state and command of both arms, keyed by step (duplicates kept, to count them)."""
+    """Collects every state and command of both arms and the follower's typed status, keyed by step
+    (duplicates kept, to count them), and the follower's diagnostics reports."""
 
     def __init__(self, period: float, **kwargs) -> None:
         super().__init__('recorder', **kwargs)
         self.period = period
         self.states: dict[str, dict[int, list[JointState]]] = {'leader': {}, 'follower': {}}
         self.commands: dict[str, dict[int, list[JointState]]] = {'leader': {}, 'follower': {}}
-        self.status: list[np.ndarray] = []
+        self.status: dict[str, dict[int, list]] = {spec.name: {} for spec in STATUS_TOPICS}
+        self.reports: list[StatusReport] = []
         self._subs = []
         for arm in ('leader', 'follower'):
             self._subs.append(self.create_subscription(
                 JointState, f'/{arm}/joint_states', lambda m, a=arm: self._keep(self.states[a], m), STATE_QOS))
             self._subs.append(self.create_subscription(
                 JointState, f'/{arm}/joint_command', lambda m, a=arm: self._keep(self.commands[a], m), COMMAND_QOS))
-        self._subs.append(self.create_subscription(
-            Float64MultiArray, '/follower/status', lambda m: self.status.append(np.array(m.data)), STATUS_QOS))
+        for spec in STATUS_TOPICS:
+            self._subs.append(self.create_subscription(
+                spec.msg_type, spec.in_namespace('follower'), lambda m, n=spec.name: self._keep(self.status[n], m),
+                spec.profile))
+        self._subs.append(self.create_subscription(DIAGNOSTICS.msg_type, DIAGNOSTICS.name, self._on_diagnostics,
+                                                   DIAGNOSTICS.profile))
 
-    def _keep(self, store: dict[int, list[JointState]], msg: JointState) -> None:
+    def _keep(self, store: dict[int, list], msg) -> None:
         store.setdefault(step_index(msg.header.stamp, self.period), []).append(msg)
 
+    def _on_diagnostics(self, msg) -> None:
+        for status in msg.status:
+            assert status.hardware_id == 'follower' and status.name == '/follower/follower_controller'
+            self.reports.append(StatusReport.from_values({kv.key: kv.value for kv in status.values}))
+
     def complete(self, steps: int) -> bool:
-        return len(self.status) >= steps and all(
-            all(k in d for k in range(steps)) for d in (*self.states.values(), *self.commands.values()))
+        return bool(self.reports) and self.reports[-1].step >= steps - 1 and all(
+            all(k in d for k in range(steps))
+            for d in (*self.states.values(), *self.commands.values(), *self.status.values()))
 
 
 def build_graph(ctx, steps: int, scenario_file: str, period: float):
@@ -82,8 +97,7 @@ def build_graph(ctx, steps: int, scenario_file: str, period: float):
     scenario_param = Parameter('scenario_file', value=scenario_file)
     clock = LockstepClock(**common, parameter_overrides=[
         Parameter('period', value=period), Parameter('steps', value=steps),
-        Parameter('plants', value=['leader', 'follower']), Parameter('expected_clock_subscribers', value=2),
-        Parameter('step_timeout_s', value=20.0)])
+        Parameter('plants', value=['leader', 'follower']), Parameter('step_timeout_s', value=20.0)])
     leader_plant = PlantNode(**common, namespace='leader', parameter_overrides=[
         scenario_param, Parameter('arm', value='leader'), Parameter('clock_mode', value='lockstep')])
     follower_plant = PlantNode(**common, namespace='follower', parameter_overrides=[
@@ -115,7 +129,8 @@ def test_lockstep_graph_matches_headless(context):
         while not clock.done and time.monotonic() < deadline:
             executor.spin_once(timeout_sec=0.1)
         wall = time.monotonic() - start
-        # The recorder may still have the last command of step STEPS-1 queued.
+        # The recorder may still have the last command of step STEPS-1 queued, and the follower's newest
+        # diagnostics report comes at the latest with its next once-a-second report.
         drain = time.monotonic() + 5.0
         while not recorder.complete(STEPS) and time.monotonic() < drain:
             executor.spin_once(timeout_sec=0.05)
@@ -149,16 +164,21 @@ def test_lockstep_graph_matches_headless(context):
         for name, value in worst.items():
             assert value <= TOLERANCE, f'{name} differs from headless by {value:.3g} (tolerance {TOLERANCE:g})'
 
-        # Nothing dropped anywhere, one status per step with the documented layout.
+        # Nothing dropped anywhere; one message per step on each typed status topic, stamped t_k in the
+        # world frame (F_d: the scenario's, as headless uses it); the newest report has the counters.
         drops = {n.get_fully_qualified_name(): n.dropped for n in nodes}
         assert not any(drops.values()), drops
         assert follower.last_k >= STEPS - 1 and follower.faults == 0
-        assert len(recorder.status) >= STEPS
-        assert all(s.shape == (len(STATUS_LAYOUT),) for s in recorder.status)
-        last = recorder.status[STEPS - 1]
-        assert last[STATUS_LAYOUT.index('stamp_s')] == pytest.approx((STEPS - 1) * period)
-        assert last[STATUS_LAYOUT.index('dropped')] == 0
-        assert last[STATUS_LAYOUT.index('saturated')] == follower.saturated
+        for name, by_step in recorder.status.items():
+            assert all(len(by_step[k]) == 1 and by_step[k][0].header.frame_id == 'world' for k in range(STEPS)), name
+        assert recorder.status['force_desired'][STEPS - 1][0].header.stamp == step_stamp(STEPS - 1, period)
+        desired = np.array([[getattr(getattr(m.wrench, part), axis) for part in ('force', 'torque') for axis in 'xyz']
+                            for m in (recorder.status['force_desired'][k][0] for k in range(STEPS))])
+        np.testing.assert_array_equal(desired, expected[:, FD])
+        last = recorder.reports[-1]
+        assert last.step >= STEPS - 1 and last.mode == MODE_HYBRID and last.flags == 0
+        assert last.dropped == 0
+        assert last.saturated_steps == follower.saturated
     finally:
         executor.shutdown()
         for node in (clock, *nodes, recorder):
@@ -263,8 +283,7 @@ def test_realtime_graph_runs(context):
              # the common start signal: t_0 once every plant and controller is matched
              LockstepClock(context=context, parameter_overrides=[
                  Parameter('period', value=0.01), Parameter('steps', value=1),
-                 Parameter('plants', value=['leader', 'follower']),
-                 Parameter('expected_clock_subscribers', value=2), Parameter('start_only', value=True)])]
+                 Parameter('plants', value=['leader', 'follower']), Parameter('start_only', value=True)])]
     leader_plant, follower_plant, _, leader, follower, clock = nodes
     executor = SingleThreadedExecutor(context=context)
     for node in nodes:

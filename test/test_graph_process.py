@@ -7,14 +7,15 @@ import sys
 import numpy as np
 from conftest import ROOT
 from hybrid_analysis.analysis import read_timeseries_csv
-from hybrid_bringup.headless import HeadlessSimulation
+from hybrid_bringup.headless import TIMESERIES_COLUMNS, HeadlessSimulation
 from hybrid_bringup.scenario import load_scenario
 from rosbags.rosbag2 import Reader
 
 DURATION = 2.0
 TOPICS_AT_CONTROL_RATE = ['/leader/joint_states', '/leader/joint_state_full', '/leader/joint_command',
                           '/follower/joint_states', '/follower/joint_state_full', '/follower/joint_command',
-                          '/follower/wrench', '/follower/status']
+                          '/follower/wrench', '/follower/force', '/follower/force_desired', '/follower/force_error',
+                          '/follower/pose_error', '/follower/velocity_error']
 
 
 def run(*args, timeout=240):
@@ -37,12 +38,21 @@ def test_lockstep_processes_bag_and_analysis(tmp_path):
     for topic in TOPICS_AT_CONTROL_RATE:
         assert steps <= counts[topic] <= steps + 1, (topic, counts[topic])
     assert counts['/clock'] >= steps
+    assert counts['/diagnostics'] >= 1  # on change, at least once a second, and once on shutdown
 
     # the graph run equals the headless loop (lockstep is bit-identical)
     graph = read_timeseries_csv(out / 'timeseries.csv')
     headless = HeadlessSimulation(load_scenario('circle_step').with_duration(DURATION)).run()
     assert graph.shape == headless.shape
     assert np.max(np.abs(graph - headless)) <= 1e-12
+
+    # the typed status by name: F_d of step 100 as the controller used it (the scenario's), the final counters
+    res = run(str(ROOT / 'scripts' / 'echo_bag.py'), str(out / 'bag'), '/follower/force_desired', '--step', '100',
+              '--field', 'wrench.force.y')
+    assert res.returncode == 0, res.stderr
+    assert float(res.stdout.split()[0]) == headless[100, TIMESERIES_COLUMNS.index('fdy')]
+    res = run(str(ROOT / 'scripts' / 'echo_bag.py'), str(out / 'bag'), '/diagnostics', '--last')
+    assert res.returncode == 0 and "key: saturated_steps\n    value: '0'" in res.stdout, res.stdout + res.stderr
 
     # analyze_bag.py reproduces the metrics run_all printed
     res = run(str(ROOT / 'scripts' / 'analyze_bag.py'), str(out / 'bag'), '--out', str(tmp_path / 'again'),

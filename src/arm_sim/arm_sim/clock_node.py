@@ -1,28 +1,30 @@
 """Lockstep coordinator: the single ``/clock`` publisher of a lockstep run (DESIGN section 8).
 
     python -m arm_sim.clock_node --ros-args -p period:=0.01 -p steps:=2000 \\
-        -p plants:="['leader', 'follower']" -p expected_clock_subscribers:=2
+        -p plants:="['leader', 'follower']" -p recorder:=true
 
 Parameters (read-only, validated at start-up; unknown ones or a wrong type are refused, naming the key)
     ``period`` (double, s)               control period T (must equal the scenario's)
     ``steps`` (int >= 1)                 control steps to run (t_0 .. t_{steps-1} are answered)
     ``plants`` (string[])                namespaces of the plants ('leader', '/follower', ...)
-    ``expected_clock_subscribers`` (int) matched ``/clock`` subscriptions to wait for before t_0
-                                         (at least one per plant; more if other nodes use sim time)
+    ``leader`` (string)                  which of them is the leader (default 'leader'); the others are followers
+    ``leader_acceleration`` (string)     the follower controllers' q̈_l source, 'measured' (default) or
+                                         'estimated' (whether they read ``/<leader>/joint_state_full``)
+    ``recorder`` (bool)                  a recorder is part of the graph (default false): wait for it too
     ``startup_timeout_s`` (double)       fail if the graph is not ready within this wall time (0 = never)
     ``step_timeout_s`` (double)          fail if one step does not complete within this wall time (0 = never)
     ``start_only`` (bool)                realtime runs: publish t_0 once the graph is ready (the common
                                          start signal of the plants' wall-clock timers), then finish
-    ``expected_subscribers`` (string[])  entries 'TOPIC=N': also wait until TOPIC has at least N
-                                         subscriptions (as this node's graph view counts them), e.g.
-                                         every state and wrench reader of a realtime run, which
-                                         reads only the newest sample and would miss earlier ones
 
 Protocol (see also :mod:`arm_sim.plant_node`)
-    Start-up: a wall-clock timer polls, without blind sleeps, until ``/clock`` has at least
-    ``expected_clock_subscribers`` matched subscriptions, every ``<plant>/joint_states`` has a
-    publisher (the plant is up) and every ``<plant>/joint_command`` subscription of this node is
-    matched to a publisher (the plant's controller is up). Then it publishes ``/clock`` = t_0.
+    Start-up: a wall-clock timer polls, without blind sleeps, until ``/clock`` has as many matched
+    subscriptions as the graph specification (:mod:`hybrid_common.graph`) lists readers (every
+    plant, and the recorder), every topic of the loop's data path (states, accelerations, wrenches,
+    commands) has as many subscriptions as it lists readers (as this node's graph view counts them:
+    a realtime reader reads only the newest sample and would miss earlier ones), every
+    ``<plant>/joint_states`` has a publisher (the plant is up) and every ``<plant>/joint_command``
+    subscription of this node is matched to a publisher (the plant's controller is up). Then it
+    publishes ``/clock`` = t_0.
     Step k: the plants publish their state t_k, the controllers answer with commands stamped t_k;
     this node subscribes to every ``<plant>/joint_command`` and, once each plant's command stamped
     t_k has arrived, publishes ``/clock`` = t_{k+1}. (A plant that sees the clock before the command
@@ -36,10 +38,20 @@ Protocol (see also :mod:`arm_sim.plant_node`)
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 
+from hybrid_common.graph import (
+    ACCELERATION_SOURCES,
+    CLOCK,
+    COORDINATOR,
+    JOINT_COMMAND,
+    JOINT_STATES,
+    GraphOptions,
+    expected_readers,
+    graph_topics,
+)
 from hybrid_common.node_runner import run_node
 from hybrid_common.parameters import declare, reject_unknown_parameters, require
-from hybrid_common.qos import CLOCK_QOS, CLOCK_TOPIC, COMMAND_QOS
 from hybrid_common.stamps import period_ns, step_index, step_stamp
 from hybrid_common.validation import MessageError
 from rclpy.duration import Duration
@@ -52,37 +64,50 @@ REANNOUNCE_AFTER_S = 0.2  # repeat the current clock when no step has completed 
 START_SIGNAL_S = 0.5  # realtime: how long t_0 is repeated before the coordinator finishes
 
 
-def parse_expected_subscribers(entries: list[str]) -> dict[str, int]:
-    """``['/leader/joint_states=3', ...]`` -> {topic: count}; '' entries are ignored."""
-    out = {}
-    for entry in entries:
-        if not entry:
-            continue
-        topic, sep, count = entry.rpartition('=')
-        require(bool(sep and topic.startswith('/') and count.isdigit() and int(count) >= 1), 'expected_subscribers',
-                f"expected entries 'TOPIC=N' with an absolute topic and N >= 1, got {entry!r}")
-        out[topic] = int(count)
-    return out
-
-
 class LockstepClock(Node):
     """Publishes /clock t_k and advances when every plant's command for step k has arrived."""
 
     def __init__(self, node_name: str = 'lockstep_clock', **kwargs) -> None:
         super().__init__(node_name, **kwargs)
+        leader, options = self._declare_parameters()
+        topics = graph_topics(leader, [p for p in self.plants if p != leader], options)
+        self.expected_clock_subscribers = len(topics[CLOCK.name].readers)
+        self.expected_subscribers = expected_readers(topics)  # the loop's data topics: readers per topic
+
+        self.k = -1  # the step announced on /clock; -1 before t_0
+        self.done = False
+        self.failed: str | None = None
+        self.exit_status = 0
+        self.wall_time_s: float | None = None
+        self._answered: set[str] = set()
+        self._created = time.monotonic()
+        self._started = self._created  # t_0 published (set then)
+        self._last_progress = self._created
+        self._last_announce = self._created
+
+        self._clock_pub = self.create_publisher(CLOCK.msg_type, CLOCK.name, CLOCK.profile)
+        self._command_subs = {
+            ns: self.create_subscription(JOINT_COMMAND.msg_type, JOINT_COMMAND.in_namespace(ns),
+                                         self._command_callback(ns), JOINT_COMMAND.reader_profile(COORDINATOR))
+            for ns in self.plants}
+        self._timer = self.create_timer(POLL_PERIOD_S, self._on_poll)
+        self.get_logger().info(f'lockstep clock: {self.steps} steps of {self.period} s for {self.plants}; '
+                               f'waiting for {self.expected_clock_subscribers} /clock subscribers')
+
+    def _declare_parameters(self) -> tuple[str, GraphOptions]:
+        """Declare and validate the parameters; (the leader's namespace, the graph's options)."""
         self.period = declare(self, 'period', 0.01, 'Control period T [s]; must equal the scenario control_period_s')
         self.steps = declare(self, 'steps', 1, 'Number of control steps to run (t_0 .. t_{steps-1})')
         plants = declare(self, 'plants', ['leader', 'follower'], 'Namespaces of the plants to keep in lockstep')
-        self.expected_clock_subscribers = declare(
-            self, 'expected_clock_subscribers', 2, 'Matched /clock subscriptions to wait for before t_0')
+        leader = declare(self, 'leader', 'leader', 'Which plant namespace is the leader (the others are followers)')
+        acceleration = declare(self, 'leader_acceleration', 'measured',
+                               "The follower controllers' leader acceleration source: 'measured' or 'estimated'")
+        recorder = declare(self, 'recorder', False, 'A recorder is part of the graph: wait for its subscriptions too')
         self.startup_timeout = declare(self, 'startup_timeout_s', 60.0, 'Fail if the graph is not ready in this time')
         self.step_timeout = declare(self, 'step_timeout_s', 10.0, 'Fail if one step takes longer than this (wall)')
         self.start_only = declare(self, 'start_only', False,
                                   'Realtime: publish t_0 when ready (start signal), then finish')
-        expected = declare(self, 'expected_subscribers', [''],
-                           "Also wait until each TOPIC has N subscribers ('TOPIC=N' entries; [''] = none)")
         reject_unknown_parameters(self)
-        self.expected_subscribers = parse_expected_subscribers(expected)
         require(isinstance(self.period, float), 'period', f'expected a double, got {self.period!r}')
         try:
             period_ns(self.period)
@@ -93,30 +118,13 @@ class LockstepClock(Node):
                 f'expected a non-empty list of namespaces, got {list(plants)!r}')
         self.plants = ['/' + p.strip('/') for p in plants]
         require(len(set(self.plants)) == len(self.plants), 'plants', f'duplicate namespace in {self.plants}')
-        require(self.expected_clock_subscribers >= len(self.plants), 'expected_clock_subscribers',
-                f'expected at least one per plant ({len(self.plants)}), got {self.expected_clock_subscribers}')
+        leader = '/' + leader.strip('/')
+        require(leader in self.plants, 'leader', f'expected one of the plants {self.plants}, got {leader!r}')
+        require(acceleration in ACCELERATION_SOURCES, 'leader_acceleration',
+                f'expected one of {list(ACCELERATION_SOURCES)}, got {acceleration!r}')
         require(self.startup_timeout >= 0, 'startup_timeout_s', f'expected >= 0, got {self.startup_timeout}')
         require(self.step_timeout >= 0, 'step_timeout_s', f'expected >= 0, got {self.step_timeout}')
-
-        self.k = -1  # the step announced on /clock; -1 before t_0
-        self.done = False
-        self.failed: str | None = None
-        self.exit_status = 0
-        self.wall_time_s: float | None = None
-        self._answered: set[str] = set()
-        self._created = time.monotonic()
-        self._started: float | None = None
-        self._last_progress = self._created
-        self._last_announce = self._created
-
-        self._clock_pub = self.create_publisher(Clock, CLOCK_TOPIC, CLOCK_QOS)
-        self._command_subs = {
-            ns: self.create_subscription(JointState, f'{ns}/joint_command',
-                                         lambda msg, ns=ns: self._on_command(ns, msg), COMMAND_QOS)
-            for ns in self.plants}
-        self._timer = self.create_timer(POLL_PERIOD_S, self._on_poll)
-        self.get_logger().info(f'lockstep clock: {self.steps} steps of {self.period} s for {self.plants}; '
-                               f'waiting for {self.expected_clock_subscribers} /clock subscribers')
+        return leader, GraphOptions('realtime' if self.start_only else 'lockstep', acceleration, recorder)
 
     def missing(self) -> list[str]:
         """Start-up conditions not yet met (empty when the graph is ready)."""
@@ -127,9 +135,9 @@ class LockstepClock(Node):
                 out.append(f'{topic} has {n} of {count} subscribers')
         n = self._clock_pub.get_subscription_count()
         if n < self.expected_clock_subscribers:
-            out.append(f'{CLOCK_TOPIC} has {n} of {self.expected_clock_subscribers} subscribers')
+            out.append(f'{CLOCK.name} has {n} of {self.expected_clock_subscribers} subscribers')
         for ns, sub in self._command_subs.items():
-            if self.count_publishers(f'{ns}/joint_states') < 1:
+            if self.count_publishers(JOINT_STATES.in_namespace(ns)) < 1:
                 out.append(f'no publisher on {ns}/joint_states (plant {ns} not up)')
             if sub.get_publisher_count() < 1:
                 out.append(f'no publisher on {ns}/joint_command (controller of {ns} not up)')
@@ -168,6 +176,9 @@ class LockstepClock(Node):
             self._fail(f'step {self.k} (t = {self.k * self.period:.3f} s) not completed after {self.step_timeout} s: '
                        f'no command stamped t_{self.k} from {waiting}')
 
+    def _command_callback(self, ns: str) -> Callable[[JointState], None]:
+        return lambda msg: self._on_command(ns, msg)
+
     def _on_command(self, ns: str, msg: JointState) -> None:
         if self.done or self.k < 0:
             return
@@ -205,7 +216,7 @@ class LockstepClock(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    return run_node(LockstepClock, args, done=lambda node: node.done)
+    return run_node(LockstepClock, args, done=lambda node: isinstance(node, LockstepClock) and node.done)
 
 
 if __name__ == '__main__':

@@ -16,7 +16,7 @@ Parameters (read-only, validated at start-up; a bad value names the parameter an
                                 plant applies its own hold (default 10; 0 = hold the last torque forever)
     Unknown parameters are refused (the node names them and exits 1).
 
-Topics (relative, i.e. in the node's namespace)
+Topics (relative, i.e. in the node's namespace; specified in :mod:`hybrid_common.graph`)
     sub ``joint_command``    sensor_msgs/JointState: ``effort`` = joint torque [N m], ``header.stamp`` =
                              the stamp of the state the command answers (t_k)
     pub ``joint_states``     sensor_msgs/JointState: ``position`` q [rad], ``velocity`` q̇ [rad/s],
@@ -84,15 +84,25 @@ import time
 import numpy as np
 from builtin_interfaces.msg import Duration
 from hybrid_common.conversions import JointStateWriter, float_array, joint_state_vectors
+from hybrid_common.graph import (
+    ARM_KINDS,
+    CLOCK,
+    CLOCK_MODES,
+    JOINT_COMMAND,
+    JOINT_STATE_FULL,
+    JOINT_STATES,
+    PLANT,
+    PLANT_LOOP_TIMING,
+)
 from hybrid_common.inputs import CountsDrops, DropCounter
 from hybrid_common.loop_timing import PLANT_FIELDS
 from hybrid_common.loop_timing_publisher import FlushesLoopTiming, LoopTimingPublisher
 from hybrid_common.node_runner import run_node
 from hybrid_common.parameters import declare, reject_unknown_parameters, require
-from hybrid_common.qos import CLOCK_READER_QOS, CLOCK_TOPIC, COMMAND_QOS, STATE_QOS, latest_only
 from hybrid_common.stamps import step_index, step_stamp
 from hybrid_common.validation import MessageError
 from rclpy.node import Node
+from rclpy.timer import Timer
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
@@ -104,9 +114,6 @@ from arm_sim.plant import ArmPlant
 from arm_sim.robot_config import N_JOINTS
 from arm_sim.world import WorldSpec, initial_states, load_world
 
-ARMS = ('leader', 'follower')
-CLOCK_MODES = ('lockstep', 'realtime')
-
 
 class PlantNode(CountsDrops, FlushesLoopTiming, Node):
     """Integrates one arm; lockstep on ``/clock`` or free-running on a wall-clock timer."""
@@ -117,6 +124,20 @@ class PlantNode(CountsDrops, FlushesLoopTiming, Node):
         ``kwargs`` go to :class:`rclpy.node.Node` (``context``, ``namespace``, ``parameter_overrides``).
         """
         super().__init__(node_name, **kwargs)
+        scenario_file, arm, prefix, clock_mode = self._declare_parameters()
+        if scenario is None:
+            require(bool(scenario_file), 'scenario_file', 'required (a scenario name or a file path)')
+            scenario = load_world(scenario_file)[0]
+        self.arm = arm
+        self.clock_mode = clock_mode
+        self.period = scenario.control_period
+        self.joint_names = [f'{prefix or arm + "_joint_"}{i}' for i in range(1, N_JOINTS + 1)]
+        self._build_plant(scenario)
+        self._connect()
+        self.get_logger().info(f'{arm} plant ready ({clock_mode}, T = {self.period} s, joints {self.joint_names[0]}..)')
+
+    def _declare_parameters(self) -> tuple[str, str, str, str]:
+        """Declare and validate the parameters; (scenario_file, arm, joint_name_prefix, clock_mode)."""
         scenario_file = declare(self, 'scenario_file', '', 'Scenario name (config/scenarios) or scenario file path')
         arm = declare(self, 'arm', '', "'leader' or 'follower' ('' = last part of the namespace)")
         prefix = declare(self, 'joint_name_prefix', '', "Joint names are <prefix>1..6 ('' = '<arm>_joint_')")
@@ -129,29 +150,24 @@ class PlantNode(CountsDrops, FlushesLoopTiming, Node):
                 f'expected an integer >= 0, got {self.realtime_steps!r}')
         require(isinstance(self.command_timeout, int) and self.command_timeout >= 0, 'command_timeout_periods',
                 f'expected an integer >= 0, got {self.command_timeout!r}')
-        self.finished = False
         arm = arm or self.get_namespace().rstrip('/').rsplit('/', 1)[-1]
-        require(arm in ARMS, 'arm',
-                f'expected one of {list(ARMS)}, got {arm!r} (set it, or run in namespace /leader or /follower)')
+        require(arm in ARM_KINDS, 'arm',
+                f'expected one of {list(ARM_KINDS)}, got {arm!r} (set it, or run in namespace /leader or /follower)')
         require(clock_mode in CLOCK_MODES, 'clock_mode', f'expected one of {list(CLOCK_MODES)}, got {clock_mode!r}')
         reject_unknown_parameters(self)
-        if scenario is None:
-            require(bool(scenario_file), 'scenario_file', 'required (a scenario name or a file path)')
-            scenario = load_world(scenario_file)[0]
-        self.arm = arm
-        self.clock_mode = clock_mode
-        self.period = scenario.control_period
-        self.joint_names = [f'{prefix or arm + "_joint_"}{i}' for i in range(1, N_JOINTS + 1)]
+        return scenario_file, arm, prefix, clock_mode
 
+    def _build_plant(self, scenario: WorldSpec) -> None:
+        """The arm (the follower's with the scenario's wall) in its initial state, and the step bookkeeping."""
         model = ArmModel(scenario.robot)
         self.model = model
         self._hold_data = model.new_data()
         init = initial_states(model, scenario)
-        if arm == 'leader':
+        if self.arm == 'leader':
             self.plant = ArmPlant(model, init.leader_q, init.leader_qd, None, scenario.plant)
         else:
             self.plant = ArmPlant(model, init.follower_q, None, Wall(scenario.wall), scenario.plant)
-
+        self.finished = False
         self.k = 0  # the step whose state the plant holds
         self._drops = DropCounter(self.get_logger())
         self.held_periods = 0  # realtime: periods under the plant's own hold (command watchdog)
@@ -163,24 +179,26 @@ class PlantNode(CountsDrops, FlushesLoopTiming, Node):
         self._latest_command_k = -1
         self._pending_offset: float | None = None  # realtime: arrival of the new command after state t_k [s]
         self._published_at = 0.0
+        self._start_ns = 0  # realtime: wake-up of the first tick = the ideal instant of step 0
+        self._period_ns = round(self.period * 1e9)
+        self._timing_row: tuple[float, ...] | None = None  # (k, wake, period, lateness) awaiting its latency
 
+    def _connect(self) -> None:
+        """Publishers and subscriptions, from the graph specification (:mod:`hybrid_common.graph`)."""
         self._state_msg = JointStateWriter(self.joint_names)  # reused messages (rclpy serializes on publish)
         self._full_msg = JointTrajectory()
         self._full_msg.joint_names = self.joint_names
         self._full_msg.points = [JointTrajectoryPoint(time_from_start=Duration())]
-        self._state_pub = self.create_publisher(JointState, 'joint_states', STATE_QOS)
-        self._full_pub = self.create_publisher(JointTrajectory, 'joint_state_full', STATE_QOS)
-        self._command_sub = self.create_subscription(
-            JointState, 'joint_command', self._on_command,
-            COMMAND_QOS if clock_mode == 'lockstep' else latest_only(COMMAND_QOS))
-        self._clock_sub = self.create_subscription(Clock, CLOCK_TOPIC, self._on_clock, CLOCK_READER_QOS)
-        self._timer = None
-        self._timing = (LoopTimingPublisher(self, PLANT_FIELDS, 'plant_loop_timing')
-                        if clock_mode == 'realtime' else None)
-        self._start_ns = 0  # realtime: wake-up of the first tick = the ideal instant of step 0
-        self._period_ns = round(self.period * 1e9)
-        self._timing_row: tuple[float, ...] | None = None  # (k, wake, period, lateness) awaiting its latency
-        self.get_logger().info(f'{arm} plant ready ({clock_mode}, T = {self.period} s, joints {self.joint_names[0]}..)')
+        self._state_pub = self.create_publisher(JOINT_STATES.msg_type, JOINT_STATES.name, JOINT_STATES.profile)
+        self._full_pub = self.create_publisher(JOINT_STATE_FULL.msg_type, JOINT_STATE_FULL.name,
+                                               JOINT_STATE_FULL.profile)
+        self._command_sub = self.create_subscription(JOINT_COMMAND.msg_type, JOINT_COMMAND.name, self._on_command,
+                                                     JOINT_COMMAND.reader_profile(PLANT, self.clock_mode))
+        self._clock_sub = self.create_subscription(CLOCK.msg_type, CLOCK.name, self._on_clock,
+                                                   CLOCK.reader_profile(PLANT, self.clock_mode))
+        self._timer: Timer | None = None
+        self._timing = (LoopTimingPublisher(self, PLANT_FIELDS, PLANT_LOOP_TIMING.name)
+                        if self.clock_mode == 'realtime' else None)
 
     # --- lockstep -------------------------------------------------------------------------------
     def _on_clock(self, msg: Clock) -> None:
@@ -265,6 +283,7 @@ class PlantNode(CountsDrops, FlushesLoopTiming, Node):
         else:
             self._start_ns = wake_ns
         self._publish_state()
+        assert self._timing is not None and self._timer is not None  # realtime: both exist
         log = self._timing.log
         if self._timing_row is not None:  # the previous state's row: its command latency is now known
             log.add(*self._timing_row, math.nan if offset is None else offset)
@@ -307,9 +326,8 @@ class PlantNode(CountsDrops, FlushesLoopTiming, Node):
         self.held_periods += 1
 
 
-
 def main(args: list[str] | None = None) -> int:
-    return run_node(PlantNode, args, done=lambda node: node.finished)
+    return run_node(PlantNode, args, done=lambda node: isinstance(node, PlantNode) and node.finished)
 
 
 if __name__ == '__main__':

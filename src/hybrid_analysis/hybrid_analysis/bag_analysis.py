@@ -4,10 +4,10 @@ The rows are aligned by header stamp on the 10 ms control grid: for step k the f
 ``joint_states``, the leader's ``joint_state_full`` (q, q̇, q̈), the follower's ``joint_command``
 (τ) and ``wrench`` stamped t_k. Poses are recomputed from the joint states with the same model
 code the controller uses, and the wrench (sensor frame) is converted to the thesis's F (world).
-F_d comes from ``/<follower>/status`` when recorded (the F_d the controller used, after a target
-override, a hold or the force limit), else from the scenario's profile. Status messages carry no
-header: they are matched to steps by their ``[0]`` stamp (k T), the first one per step winning (a
-realtime watchdog may repeat the last one).
+F_d comes from ``/<follower>/force_desired`` (WrenchStamped, stamped t_k) when recorded (the F_d the
+controller used, after a target override, a hold or the force limit), else from the scenario's
+profile. The counters (dropped messages per reason, saturated steps, steps per safety flag) come
+from the follower's reports on ``/diagnostics``, read by key (:mod:`hybrid_follower.status`).
 """
 
 from __future__ import annotations
@@ -16,24 +16,18 @@ import math
 from collections import defaultdict
 from dataclasses import asdict
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from arm_sim.euler import euler_zyx
 from arm_sim.model import ArmModel
 from hybrid_bringup.headless import TIMESERIES_COLUMNS
 from hybrid_bringup.scenario import Scenario
+from hybrid_common.graph import DIAGNOSTICS, FORCE_DESIRED
 from hybrid_common.loop_timing import PLANT_FIELDS, fields_from_label, summarize
 from hybrid_follower.hybrid import LeaderObserver
-from hybrid_follower.safety import (
-    FLAGS,
-    STATUS_DROPPED_INDEX,
-    STATUS_FD_SLICE,
-    STATUS_FLAG_STEPS_SLICE,
-    STATUS_FLAGS_INDEX,
-    STATUS_LAYOUT,
-    STATUS_REASONS_SLICE,
-    STATUS_SATURATED_INDEX,
-)
+from hybrid_follower.safety import FLAG, FLAGS
+from hybrid_follower.status import StatusReport
 from rosbags.rosbag2 import Reader
 from rosbags.typesys import Stores, get_typestore
 from wall_sensor.sensor import sensor_to_world
@@ -47,10 +41,10 @@ def _stamp_ns(header) -> int:
     return int(header.stamp.sec) * 1_000_000_000 + int(header.stamp.nanosec)
 
 
-def read_messages(bag: Path, topics: list[str]) -> dict[str, dict[int, object]]:
+def read_messages(bag: Path, topics: list[str]) -> dict[str, dict[int, Any]]:
     """topic -> {stamp_ns: deserialized message} (last one wins per stamp)."""
     store = get_typestore(Stores.ROS2_JAZZY)
-    out: dict[str, dict[int, object]] = defaultdict(dict)
+    out: dict[str, dict[int, Any]] = defaultdict(dict)
     with Reader(bag) as reader:
         conns = [c for c in reader.connections if c.topic in topics]
         for conn, _ts, raw in reader.messages(connections=conns):
@@ -59,20 +53,10 @@ def read_messages(bag: Path, topics: list[str]) -> dict[str, dict[int, object]]:
     return out
 
 
-def read_status(bag: Path, topic: str, period: float) -> tuple[dict[int, np.ndarray], np.ndarray | None]:
-    """({step k: first status of that step}, last status received) of one follower's status topic."""
-    store = get_typestore(Stores.ROS2_JAZZY)
-    by_step: dict[int, np.ndarray] = {}
-    last = None
-    with Reader(bag) as reader:
-        conns = [c for c in reader.connections if c.topic == topic]
-        for conn, _ts, raw in reader.messages(connections=conns):
-            data = np.asarray(store.deserialize_cdr(raw, conn.msgtype).data, dtype=float)
-            if data.size == 0 or not np.isfinite(data[0]):
-                continue
-            by_step.setdefault(round(data[0] / period), data)
-            last = data
-    return by_step, last
+def _vector(wrench: Any) -> np.ndarray:
+    """geometry_msgs/Wrench (as rosbags deserializes it) -> [fx, fy, fz, mx, my, mz]."""
+    f, m = wrench.force, wrench.torque
+    return np.array([f.x, f.y, f.z, m.x, m.y, m.z], dtype=float)
 
 
 def topic_counts(bag: Path) -> dict[str, int]:
@@ -102,7 +86,8 @@ def timeseries_from_bag(bag: Path, scenario: Scenario, follower: str = 'follower
     model = ArmModel(scenario.robot)
     data = model.new_data()
     observer = LeaderObserver(model, scenario.leader.transform, scenario.follower.control.min_cos_theta)
-    status, _ = read_status(bag, f'/{follower}/status', scenario.control_period)
+    desired_topic = FORCE_DESIRED.in_namespace(follower)
+    desired = read_messages(bag, [desired_topic]).get(desired_topic, {})
     rows = []
     euler = None
     for stamp in commanded:
@@ -117,21 +102,18 @@ def timeseries_from_bag(bag: Path, scenario: Scenario, follower: str = 'follower
                 LAST_SKIPPED += 1
                 continue
             raise BagAnalysisError(f'{bag}: step {k} (t = {stamp * 1e-9:.2f} s) lacks a message ({exc})') from None
-        q, qd = np.asarray(js.position, dtype=float), np.asarray(js.velocity, dtype=float)
+        q, qd = np.asarray(js.position, dtype=np.float64), np.asarray(js.velocity, dtype=np.float64)
         point = lf.points[0]
         ql, qdl, qddl = (np.asarray(point.positions, dtype=float), np.asarray(point.velocities, dtype=float),
                          np.asarray(point.accelerations, dtype=float))
         rot, pos = model.flange_pose(data, q)
         euler = euler_zyx(rot, euler)
-        w = wr.wrench
-        wrench_sensor = np.array([w.force.x, w.force.y, w.force.z, w.torque.x, w.torque.y, w.torque.z])
-        force = sensor_to_world(wrench_sensor, rot)
+        force = sensor_to_world(_vector(wr.wrench), rot)
         t = k * scenario.control_period
-        if k in status and np.all(np.isfinite(status[k][STATUS_FD_SLICE])):
-            f_d = status[k][STATUS_FD_SLICE].copy()
-        else:
+        f_d = _vector(desired[stamp].wrench) if stamp in desired else None
+        if f_d is None or not np.all(np.isfinite(f_d)):
             f_d = scenario.follower.force_reference.wrench(t)
-        rows.append(np.concatenate([[t], q, qd, np.asarray(cmd.effort, dtype=float), pos, euler, ql, qdl, qddl,
+        rows.append(np.concatenate([[t], q, qd, np.asarray(cmd.effort, dtype=np.float64), pos, euler, ql, qdl, qddl,
                                     observer.motion(ql, qdl, qddl).pose, force, f_d]))
     if not rows:
         raise BagAnalysisError(f'{bag}: no commanded steps')
@@ -140,52 +122,47 @@ def timeseries_from_bag(bag: Path, scenario: Scenario, follower: str = 'follower
     return ts
 
 
-# Layout of /<follower>/status (std_msgs/Float64MultiArray): hybrid_follower.safety.STATUS_LAYOUT,
-# documented in hybrid_follower.follower_node. [25:31] F_d, [32] dropped, [33] saturated are stable.
-
-
-def _last_status(bag: Path, ns: str) -> np.ndarray | None:
-    """The last status of follower ``ns`` that answered a step, in receive order (its counters are the
-    run's totals). Reports of the realtime own-state watchdog after it (flag ``state_stale``: e.g. the
-    plant finished its steps before the controller was stopped) are skipped; if there is nothing else,
-    the last message is used."""
+def follower_reports(bag: Path, ns: str) -> list[StatusReport]:
+    """Follower ``ns``'s reports on ``/diagnostics`` (its ``hardware_id``), in receive order."""
     store = get_typestore(Stores.ROS2_JAZZY)
-    last = computed = None
-    stale_bit = 1 << FLAGS.index('state_stale')
+    out = []
+    hardware_id = ns.strip('/')
     with Reader(bag) as reader:
-        conns = [c for c in reader.connections if c.topic == f'/{ns}/status']
+        conns = [c for c in reader.connections if c.topic == DIAGNOSTICS.name]
         for conn, _ts, raw in reader.messages(connections=conns):
-            last = np.asarray(store.deserialize_cdr(raw, conn.msgtype).data, dtype=float)
-            if last.size < len(STATUS_LAYOUT) or not int(last[STATUS_FLAGS_INDEX]) & stale_bit:
-                computed = last
-    return computed if computed is not None else last
+            msg: Any = store.deserialize_cdr(raw, conn.msgtype)
+            for status in msg.status:
+                if status.hardware_id == hardware_id:
+                    out.append(StatusReport.from_values({kv.key: kv.value for kv in status.values}))
+    return out
 
 
-def status_counters(bag: Path, followers: list[str]) -> tuple[int, int]:
-    """(dropped messages, saturated steps) summed over followers, from their last status message."""
-    summary = status_summary(bag, followers)
-    return summary['dropped_messages'], summary['saturated_steps']
+def final_report(bag: Path, ns: str) -> StatusReport | None:
+    """The last report of follower ``ns`` that is not the realtime own-state watchdog's (its counters
+    are the run's totals; watchdog reports after it, flag ``state_stale``, come e.g. from the plant
+    finishing its steps before the controller was stopped). If there is nothing else, the last report."""
+    reports = follower_reports(bag, ns)
+    computed = [r for r in reports if not r.flags & FLAG['state_stale']]
+    return computed[-1] if computed else (reports[-1] if reports else None)
 
 
 def status_summary(bag: Path, followers: list[str]) -> dict:
-    """Counters of the followers' last status messages, summed over followers:
+    """Counters of the followers' final reports (:func:`final_report`), summed over followers:
 
     ``dropped_messages``, ``saturated_steps``, ``dropped_by_reason`` {reason: n} and
-    ``safety_steps`` {flag: steps} (the last two empty for a bag recorded before they existed).
+    ``safety_steps`` {flag: steps}.
     """
-    out = {'dropped_messages': 0, 'saturated_steps': 0, 'dropped_by_reason': {}, 'safety_steps': {}}
+    out: dict = {'dropped_messages': 0, 'saturated_steps': 0, 'dropped_by_reason': {}, 'safety_steps': {}}
     for ns in followers:
-        last = _last_status(bag, ns)
-        if last is None:
+        report = final_report(bag, ns)
+        if report is None:
             continue
-        out['dropped_messages'] += int(last[STATUS_DROPPED_INDEX])
-        out['saturated_steps'] += int(last[STATUS_SATURATED_INDEX])
-        if last.size >= len(STATUS_LAYOUT):
-            reasons = [name.removeprefix('dropped_') for name in STATUS_LAYOUT[STATUS_REASONS_SLICE]]
-            for reason, n in zip(reasons, last[STATUS_REASONS_SLICE], strict=True):
-                out['dropped_by_reason'][reason] = out['dropped_by_reason'].get(reason, 0) + int(n)
-            for flag, n in zip(FLAGS, last[STATUS_FLAG_STEPS_SLICE], strict=True):
-                out['safety_steps'][flag] = out['safety_steps'].get(flag, 0) + int(n)
+        out['dropped_messages'] += report.dropped
+        out['saturated_steps'] += report.saturated_steps
+        for reason, n in report.dropped_by_reason.items():
+            out['dropped_by_reason'][reason] = out['dropped_by_reason'].get(reason, 0) + n
+        for flag in FLAGS:
+            out['safety_steps'][flag] = out['safety_steps'].get(flag, 0) + report.flag_steps[flag]
     return out
 
 
@@ -213,12 +190,12 @@ def loop_timing_rows(bag: Path) -> dict[str, tuple[tuple[str, ...], np.ndarray]]
     with Reader(bag) as reader:
         conns = [c for c in reader.connections if c.topic.endswith('_loop_timing')]
         for conn, _, raw in (reader.messages(connections=conns) if conns else ()):
-            msg = store.deserialize_cdr(raw, conn.msgtype)
+            msg: Any = store.deserialize_cdr(raw, conn.msgtype)
             dims = msg.layout.dim
             if len(dims) != 2:
                 raise BagAnalysisError(f'{conn.topic}: expected a 2-D layout, got {len(dims)} dimensions')
             fields[conn.topic] = fields_from_label(dims[1].label)
-            chunks[conn.topic].append(np.asarray(msg.data, dtype=float).reshape(dims[0].size, dims[1].size))
+            chunks[conn.topic].append(np.asarray(msg.data, dtype=np.float64).reshape(dims[0].size, dims[1].size))
     return {t: (fields[t], np.concatenate(chunks[t])) for t in chunks}
 
 
@@ -235,7 +212,7 @@ def realtime_timing(bag: Path, namespaces: list[str], period: float) -> dict[str
     rows = loop_timing_rows(bag)
     if not rows:
         return {'source': 'recorder', **recorder_timing(bag, namespaces, period)}
-    nodes: dict[str, dict[str, float | int]] = {}
+    nodes: dict[str, dict[str, Any]] = {}  # per node: the summary, NaN as None (JSON)
     latencies = []
     for topic in sorted(rows):
         fields, data = rows[topic]
@@ -278,9 +255,11 @@ def recorder_timing(bag: Path, namespaces: list[str], period: float) -> dict[str
     with Reader(bag) as reader:
         conns = [c for c in reader.connections if c.topic in topics]
         for conn, ts, raw in reader.messages(connections=conns):
-            msg = store.deserialize_cdr(raw, conn.msgtype)
+            msg: Any = store.deserialize_cdr(raw, conn.msgtype)
             received[conn.topic].setdefault(_stamp_ns(msg.header), ts)
-    jitter, latency, missed = [], [], 0
+    jitter: list[float] = []
+    latency: list[float] = []
+    missed = 0
     for ns in namespaces:
         states = received.get(f'/{ns}/joint_states', {})
         arrivals = np.array(sorted(states.values()), dtype=float) * 1e-9

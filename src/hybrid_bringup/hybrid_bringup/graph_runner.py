@@ -132,15 +132,6 @@ def follower_namespaces(count: int) -> list[str]:
     return ['follower'] if count == 1 else [f'follower_{i + 1}' for i in range(count)]
 
 
-def expected_subscribers(followers: list[str], leader: str = 'leader') -> list[str]:
-    """'TOPIC=N' for every state, wrench and command topic: its readers in the graph (plus the recorder)."""
-    n = len(followers)
-    out = [f'/{leader}/joint_states={n + 2}', f'/{leader}/joint_state_full={n + 1}', f'/{leader}/joint_command=3']
-    for ns in followers:
-        out += [f'/{ns}/joint_states=3', f'/{ns}/wrench=2', f'/{ns}/joint_command=3']
-    return out
-
-
 def graph_processes(scenario_file: Path, scenario: Scenario, out_dir: Path, mode: str, followers: list[str],
                     info: dict[str, Any]) -> list[NodeProcess]:
     logs = out_dir / 'logs'
@@ -148,8 +139,7 @@ def graph_processes(scenario_file: Path, scenario: Scenario, out_dir: Path, mode
     sf = str(scenario_file)
     plants = ['leader', *followers]
     procs = [NodeProcess('recorder', [sys.executable, '-m', 'hybrid_bringup.recorder', str(out_dir / 'bag'),
-                                      '--followers', *followers, '--info', json.dumps(info),
-                                      *(['--loop-timing'] if mode == 'realtime' else [])],
+                                      '--followers', *followers, '--clock-mode', mode, '--info', json.dumps(info)],
                          logs / 'recorder.log')]
     rt_steps = scenario.steps if mode == 'realtime' else 0
     procs.append(NodeProcess('leader_plant', _ros('arm_sim.plant_node', 'leader',
@@ -171,12 +161,11 @@ def graph_processes(scenario_file: Path, scenario: Scenario, out_dir: Path, mode
                                                           {'scenario_file': sf, 'follower_namespace': ns,
                                                            'leader_namespace': 'leader', 'clock_mode': mode}),
                                  logs / f'{ns}_controller.log'))
-    # Subscribers of /clock: every plant and the recorder. In realtime the coordinator only sends the
-    # common start signal t_0 once everything is matched.
+    # The coordinator waits for every reader the graph specification lists (the recorder included);
+    # in realtime it only sends the common start signal t_0 once everything is matched.
     procs.append(NodeProcess('lockstep_clock', _ros('arm_sim.clock_node', None, {
-        'period': scenario.control_period, 'steps': scenario.steps, 'plants': plants,
-        'expected_clock_subscribers': len(plants) + 1, 'start_only': mode == 'realtime',
-        'expected_subscribers': expected_subscribers(followers)}),
+        'period': scenario.control_period, 'steps': scenario.steps, 'plants': plants, 'leader': 'leader',
+        'recorder': True, 'start_only': mode == 'realtime'}),
         logs / 'lockstep_clock.log'))
     return procs
 
@@ -296,48 +285,65 @@ def record_graph(scenario: Scenario, out_dir: Path, mode: str = 'lockstep', foll
     ``rt_priority`` (realtime mode): SCHED_FIFO priority of every node but the recorder
     (``HYBRID_RT_PRIORITY``, see :func:`hybrid_common.node_runner.tune_process`); 0 = normal scheduling.
     """
-    out_dir.mkdir(parents=True, exist_ok=True)
-    scenario_file = out_dir / 'scenario.yaml'
-    scenario_file.write_text(yaml.safe_dump(scenario.source, sort_keys=False))
     namespaces = follower_namespaces(followers)
-    env = isolated_env(domain_id)
-    env[RT_PRIORITY_ENV] = str(rt_priority if mode == 'realtime' else 0)
-    print(f'ROS_DOMAIN_ID={env["ROS_DOMAIN_ID"]} ROS_AUTOMATIC_DISCOVERY_RANGE={env["ROS_AUTOMATIC_DISCOVERY_RANGE"]}'
-          f' (echo topics from another shell with the same two variables)', flush=True)
-    info = {'scenario': scenario.name, 'mode': mode, 'followers': namespaces, 'domain_id': int(env['ROS_DOMAIN_ID'])}
-    run = GraphRun(graph_processes(scenario_file, scenario, out_dir, mode, namespaces, info), env,
-                   pid_file=out_dir / 'logs' / 'pids.json')
-    interrupted: list[int] = []
-
-    def on_signal(signum, _frame):
-        interrupted.append(signum)
-        raise KeyboardInterrupt
-    previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
-    t0 = time.perf_counter()
-    failure: str | None = None
-    try:
-        try:
-            run.start()
-            finishers = {'lockstep_clock'}
-            if mode == 'realtime':
-                finishers |= {f'{ns}_plant' for ns in ['leader', *namespaces]}
-            run.wait(finishers, timeout or max(120.0, 20 * scenario.duration))
-            wall = time.perf_counter() - t0
-        except KeyboardInterrupt:
-            name = signal.Signals(interrupted[-1]).name if interrupted else 'SIGINT'
-            failure = f'interrupted by {name}'
-        except GraphRunError as exc:
-            failure = str(exc)
-        codes = run.stop()  # signals are ignored while stopping
-    finally:
-        for s, handler in previous.items():
-            signal.signal(s, handler)
+    run = _prepare_run(scenario, out_dir, mode, namespaces, domain_id, rt_priority)
+    finishers = {'lockstep_clock'}
+    if mode == 'realtime':  # the realtime plants finish after their steps; the coordinator only starts them
+        finishers |= {f'{ns}_plant' for ns in ['leader', *namespaces]}
+    failure, wall, codes = _supervise(run, finishers, timeout or max(120.0, 20 * scenario.duration))
     bag_note = _check_bag(out_dir / 'bag', codes.get('recorder'))
     if failure is not None:
         raise GraphRunError(f'{failure}\n{run.stop_note()}; {bag_note}')
     if codes.get('recorder') not in (0, None):
         raise GraphRunError(f'node recorder exited with status {codes["recorder"]}; {bag_note}')
     return GraphRecording(out_dir / 'bag', namespaces, mode, wall)
+
+
+def _prepare_run(scenario: Scenario, out_dir: Path, mode: str, namespaces: list[str], domain_id: int | None,
+                 rt_priority: int) -> GraphRun:
+    """The output folder with the scenario file, the isolated environment and the processes (not started)."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    scenario_file = out_dir / 'scenario.yaml'
+    scenario_file.write_text(yaml.safe_dump(scenario.source, sort_keys=False))
+    env = isolated_env(domain_id)
+    env[RT_PRIORITY_ENV] = str(rt_priority if mode == 'realtime' else 0)
+    print(f'ROS_DOMAIN_ID={env["ROS_DOMAIN_ID"]} ROS_AUTOMATIC_DISCOVERY_RANGE={env["ROS_AUTOMATIC_DISCOVERY_RANGE"]}'
+          f' (echo topics from another shell with the same two variables)', flush=True)
+    info = {'scenario': scenario.name, 'mode': mode, 'followers': namespaces, 'domain_id': int(env['ROS_DOMAIN_ID'])}
+    return GraphRun(graph_processes(scenario_file, scenario, out_dir, mode, namespaces, info), env,
+                    pid_file=out_dir / 'logs' / 'pids.json')
+
+
+def _supervise(run: GraphRun, finishers: set[str], timeout: float) -> tuple[str | None, float, dict[str, int | None]]:
+    """Start the run, wait for ``finishers``, stop every node; (failure or None, wall time, exit codes).
+
+    SIGINT/SIGTERM to this process interrupt the wait (the failure names the signal); the stop
+    itself always completes (signals are ignored while stopping).
+    """
+    interrupted: list[int] = []
+
+    def on_signal(signum: int, _frame: Any) -> None:
+        interrupted.append(signum)
+        raise KeyboardInterrupt
+    previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    t0 = time.perf_counter()
+    failure: str | None = None
+    wall = 0.0
+    try:
+        try:
+            run.start()
+            run.wait(finishers, timeout)
+            wall = time.perf_counter() - t0
+        except KeyboardInterrupt:
+            name = signal.Signals(interrupted[-1]).name if interrupted else 'SIGINT'
+            failure = f'interrupted by {name}'
+        except GraphRunError as exc:
+            failure = str(exc)
+        codes = run.stop()
+    finally:
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+    return failure, wall, codes
 
 
 def _check_bag(bag: Path, recorder_status: int | None) -> str:

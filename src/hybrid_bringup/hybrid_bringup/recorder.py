@@ -1,12 +1,16 @@
 """Recorder node: every topic of the graph, raw CDR bytes, into a rosbag2 bag (MCAP) via ``rosbags``.
 
+The topics, their types and QoS are those the graph specification (:mod:`hybrid_common.graph`)
+lists the recorder as a reader of; it reads each with the deep writer history (it may lag the loop).
+
 Replaces ``ros2 bag record`` (not available from PyPI). It subscribes with ``raw=True`` so
 messages are stored exactly as they crossed the middleware, stamped with the receive time of the
 node's clock (wall time, as rosbag2 does). The scenario config used and the software version are
 written next to the bag (``scenario.yaml``, ``run_info.json``).
 
 Start-up: the recorder subscribes to every data topic first and subscribes to ``/clock`` only
-once each data subscription is matched to a publisher. The lockstep coordinator waits for the
+once each data subscription is matched to a publisher (except the optional ones: operator input and
+loop timing; the follower's status topics and ``/diagnostics`` are waited for). The lockstep coordinator waits for the
 ``/clock`` subscriber count that includes the recorder, so no step is published before the
 recorder is ready.
 
@@ -24,12 +28,16 @@ from __future__ import annotations
 
 import json
 import sys
+from collections.abc import Collection
 from pathlib import Path
+from typing import Any
 
+from hybrid_common.graph import CLOCK, CLOCK_MODES, RECORDER, GraphOptions
+from hybrid_common.graph import graph_topics as specified_topics
 from hybrid_common.node_runner import init_rclpy, make_executor, release
-from hybrid_common.qos import CLOCK_QOS, COMMAND_QOS, HISTORY_DEPTH, SENSOR_QOS, STATE_QOS, STATUS_QOS, TARGET_QOS
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
+from rclpy.subscription import Subscription
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 
@@ -38,40 +46,20 @@ FLUSH_PERIOD_S = 0.2  # close the MCAP chunk and flush to the OS this often (bou
 EXIT_WRITE_ERROR = 2
 
 
-LOOP_TIMING_TOPICS = {'plant': ('plant_loop_timing', 'controller_loop_timing'),
-                      'follower': ('plant_loop_timing', 'sensor_loop_timing', 'controller_loop_timing')}
-"""Realtime nodes' loop-timing topics (``hybrid_common.loop_timing``) per arm kind, relative to its namespace."""
-
-
 def graph_topics(followers: list[str], leader: str = 'leader',
-                 loop_timing: bool = False) -> dict[str, tuple[str, QoSProfile]]:
-    """Topic -> (ROS type, QoS) of the whole graph for one leader and the given follower namespaces
-    (with ``loop_timing``, the realtime nodes' loop-timing topics too)."""
-    topics: dict[str, tuple[str, QoSProfile]] = {
-        f'/{leader}/joint_states': ('sensor_msgs/msg/JointState', STATE_QOS),
-        f'/{leader}/joint_state_full': ('trajectory_msgs/msg/JointTrajectory', STATE_QOS),
-        f'/{leader}/joint_command': ('sensor_msgs/msg/JointState', COMMAND_QOS),
-    }
-    for ns in followers:
-        topics.update({
-            f'/{ns}/joint_states': ('sensor_msgs/msg/JointState', STATE_QOS),
-            f'/{ns}/joint_state_full': ('trajectory_msgs/msg/JointTrajectory', STATE_QOS),
-            f'/{ns}/joint_command': ('sensor_msgs/msg/JointState', COMMAND_QOS),
-            f'/{ns}/wrench': ('geometry_msgs/msg/WrenchStamped', SENSOR_QOS),
-            f'/{ns}/status': ('std_msgs/msg/Float64MultiArray', STATUS_QOS),
-            f'/{ns}/target_wrench': ('geometry_msgs/msg/WrenchStamped', TARGET_QOS),
-        })
-    if loop_timing:
-        for ns, kind in [(leader, 'plant'), *((f, 'follower') for f in followers)]:
-            for name in LOOP_TIMING_TOPICS[kind]:
-                topics[f'/{ns}/{name}'] = ('std_msgs/msg/Float64MultiArray', STATUS_QOS)
-    return topics
+                 clock_mode: str = 'lockstep') -> dict[str, tuple[str, QoSProfile]]:
+    """Topic -> (ROS type, QoS with which the recorder reads it) of every topic the graph specification
+    (:mod:`hybrid_common.graph`) lists the recorder as a reader of, ``/clock`` included."""
+    topics = specified_topics(leader, followers, GraphOptions(clock_mode=clock_mode))
+    return {name: (t.spec.type_name, t.spec.reader_profile(RECORDER)) for name, t in topics.items()
+            if RECORDER in t.readers}
 
 
-def _deep(profile: QoSProfile) -> QoSProfile:
-    """The recorder may lag the loop: keep up to ``HISTORY_DEPTH`` samples per topic queued."""
-    return QoSProfile(history=profile.history, depth=HISTORY_DEPTH, reliability=profile.reliability,
-                      durability=profile.durability)
+def optional_topics(followers: list[str], leader: str = 'leader', clock_mode: str = 'lockstep') -> set[str]:
+    """The recorded topics whose writer the recorder does not wait for (operator input, loop timing)."""
+    topics = specified_topics(leader, followers, GraphOptions(clock_mode=clock_mode))
+    return {name for name, t in topics.items()
+            if RECORDER in t.readers and t.spec.reader(RECORDER).optional}
 
 
 def _ros_class(type_name: str):
@@ -81,28 +69,33 @@ def _ros_class(type_name: str):
 
 
 class BagRecorder(Node):
-    """Subscribes raw to ``topics`` and writes them with a rosbags MCAP writer."""
+    """Subscribes raw to ``topics`` (and ``/clock``, always) and writes them with a rosbags MCAP writer.
+
+    ``optional_topics``: those whose writer it does not wait for before it subscribes to ``/clock``.
+    """
 
     def __init__(self, bag_path: Path, topics: dict[str, tuple[str, QoSProfile]],
-                 optional_topics: set[str] = frozenset(), **kwargs) -> None:
+                 optional_topics: Collection[str] = frozenset(), **kwargs: Any) -> None:
         super().__init__('bag_recorder', **kwargs)
+        topics = {**topics}
+        topics.setdefault(CLOCK.name, (CLOCK.type_name, CLOCK.reader_profile(RECORDER)))
         self._typestore = get_typestore(Stores.ROS2_JAZZY)
         self._writer = Writer(bag_path, version=9, storage_plugin=StoragePlugin.MCAP)
         self._writer.open()
         self._closed = False
         self.failed: str | None = None
         self.counts: dict[str, int] = {}
-        self._pending: set[str] = set(topics) - set(optional_topics)
+        self._pending: set[str] = set(topics) - set(optional_topics) - {CLOCK.name}  # /clock: subscribed last
         self._subs = []
-        for topic, (type_name, qos) in {**topics, '/clock': ('rosgraph_msgs/msg/Clock', CLOCK_QOS)}.items():
+        for topic, (type_name, qos) in topics.items():
             conn = self._writer.add_connection(topic, type_name, typestore=self._typestore)
             self.counts[topic] = 0
-            if topic == '/clock':
+            if topic == CLOCK.name:
                 self._clock_args = (conn, type_name, qos)
                 continue
             self._subs.append(self.create_subscription(_ros_class(type_name), topic, self._writer_cb(topic, conn),
-                                                       _deep(qos), raw=True))
-        self._clock_sub = None
+                                                       qos, raw=True))
+        self._clock_sub: Subscription | None = None
         self._ready_timer = self.create_timer(0.05, self._check_ready)
         self._flush_timer = self.create_timer(FLUSH_PERIOD_S, self.flush)
 
@@ -147,8 +140,8 @@ class BagRecorder(Node):
                 self._pending.discard(sub.topic_name)
         if not self._pending and self._clock_sub is None:
             conn, type_name, qos = self._clock_args
-            self._clock_sub = self.create_subscription(_ros_class(type_name), '/clock', self._writer_cb('/clock', conn),
-                                                       _deep(qos), raw=True)
+            self._clock_sub = self.create_subscription(_ros_class(type_name), CLOCK.name,
+                                                       self._writer_cb(CLOCK.name, conn), qos, raw=True)
             self._ready_timer.cancel()
             self.get_logger().info('recorder ready: every data topic matched')
 
@@ -163,7 +156,7 @@ class BagRecorder(Node):
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``python -m hybrid_bringup.recorder BAG_DIR --followers follower [--info JSON]``."""
+    """``python -m hybrid_bringup.recorder BAG_DIR --followers follower [--clock-mode MODE] [--info JSON]``."""
     import argparse
 
     import rclpy
@@ -174,13 +167,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument('--followers', nargs='+', default=['follower'])
     p.add_argument('--leader', default='leader')
     p.add_argument('--info', default='{}', help='JSON written to run_info.json beside the bag')
-    p.add_argument('--loop-timing', action='store_true', help="also record the realtime nodes' loop timing")
+    p.add_argument('--clock-mode', choices=CLOCK_MODES, default='lockstep',
+                   help="the graph's clock mode (realtime: the nodes' loop timing is recorded too)")
     args, ros_args = p.parse_known_args(argv)
     stop = init_rclpy(ros_args)
-    topics = graph_topics(args.followers, args.leader, args.loop_timing)
-    # status is waited for (it is in the loop's record); operator input and diagnostics are not
-    optional = {t for t in topics if t.endswith(('/target_wrench', '_loop_timing'))}
-    node = BagRecorder(args.bag, topics, optional)
+    topics = graph_topics(args.followers, args.leader, args.clock_mode)
+    node = BagRecorder(args.bag, topics, optional_topics(args.followers, args.leader, args.clock_mode))
     info = json.loads(args.info)
     info['software_version'] = SOFTWARE_VERSION
     (args.bag.parent / 'run_info.json').write_text(json.dumps(info, indent=2) + '\n')

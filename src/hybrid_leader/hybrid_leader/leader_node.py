@@ -8,7 +8,7 @@ Parameters (read-only, validated at start-up; unknown ones are refused)
     ``joint_name_prefix``       expected joint names ``<prefix>1..6``; '' (default) = '<namespace>_joint_'
                                 ('leader_joint_' at the root namespace)
 
-Topics (relative, i.e. in the leader's namespace)
+Topics (relative, i.e. in the leader's namespace; specified in :mod:`hybrid_common.graph`)
     sub ``joint_states``   sensor_msgs/JointState of the leader plant, stamped t_k
     pub ``joint_command``  sensor_msgs/JointState: ``effort`` = τ_l [N m] for the state t_k, clipped to
                            the robot's torque limits (as the headless loop does), ``header.stamp`` = t_k,
@@ -35,12 +35,12 @@ from arm_sim.model import ArmModel
 from arm_sim.plant import saturate
 from arm_sim.robot_config import N_JOINTS
 from hybrid_common.conversions import JointStateWriter
+from hybrid_common.graph import CONTROLLER, CONTROLLER_LOOP_TIMING, JOINT_COMMAND, JOINT_STATES
 from hybrid_common.inputs import CountsDrops, DropCounter, StateInput
 from hybrid_common.loop_timing import CONTROLLER_FIELDS
 from hybrid_common.loop_timing_publisher import FlushesLoopTiming, LoopTimingPublisher
 from hybrid_common.node_runner import run_node
 from hybrid_common.parameters import declare_graph_node, require
-from hybrid_common.qos import COMMAND_QOS, STATE_QOS, latest_only
 from hybrid_common.stamps import period_ns, step_time
 from hybrid_common.validation import all_finite
 from rclpy.node import Node
@@ -64,12 +64,13 @@ class LeaderNode(CountsDrops, FlushesLoopTiming, Node):
         self._drops = DropCounter(self.get_logger())
         self._states = StateInput(period_ns(self.period), clock_mode == 'realtime', self.joint_names, self._drops)
         self.saturated = 0
-        self._sub = self.create_subscription(JointState, 'joint_states', self._on_state,
-                                             STATE_QOS if clock_mode == 'lockstep' else latest_only(STATE_QOS))
-        self._timing = (LoopTimingPublisher(self, CONTROLLER_FIELDS, 'controller_loop_timing')
+        self._sub = self.create_subscription(JOINT_STATES.msg_type, JOINT_STATES.name, self._on_state,
+                                             JOINT_STATES.reader_profile(CONTROLLER, clock_mode))
+        self._timing = (LoopTimingPublisher(self, CONTROLLER_FIELDS, CONTROLLER_LOOP_TIMING.name)
                         if clock_mode == 'realtime' else None)
         self._command = JointStateWriter(self.joint_names)
-        self._pub = self.create_publisher(JointState, 'joint_command', COMMAND_QOS)  # last: see clock_node start-up
+        # created last: a matched command publisher is what the clock_node start-up takes as 'controller up'
+        self._pub = self.create_publisher(JOINT_COMMAND.msg_type, JOINT_COMMAND.name, JOINT_COMMAND.profile)
         self.get_logger().info(f'leader controller ready ({type(scenario.trajectory).__name__} reference)')
 
     @property

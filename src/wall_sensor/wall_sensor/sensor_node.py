@@ -8,7 +8,7 @@ Parameters (read-only, validated at start-up; unknown ones are refused)
     ``joint_name_prefix``       expected joint names ``<prefix>1..6``; '' (default) = '<namespace>_joint_'
                                 ('follower_joint_' at the root namespace)
 
-Topics (relative, i.e. in the follower's namespace)
+Topics (relative, i.e. in the follower's namespace; specified in :mod:`hybrid_common.graph`)
     sub ``joint_states``  sensor_msgs/JointState of the follower plant
     pub ``wrench``        geometry_msgs/WrenchStamped: the wrench the environment exerts *on the
                           sensor*, in the sensor frame (``header.frame_id`` = the scenario's
@@ -39,12 +39,12 @@ from arm_sim.model import ArmModel
 from arm_sim.robot_config import N_JOINTS
 from geometry_msgs.msg import WrenchStamped
 from hybrid_common.conversions import set_wrench
+from hybrid_common.graph import JOINT_STATES, SENSOR, SENSOR_LOOP_TIMING, WRENCH
 from hybrid_common.inputs import CountsDrops, DropCounter, StateInput
 from hybrid_common.loop_timing import CONTROLLER_FIELDS
 from hybrid_common.loop_timing_publisher import FlushesLoopTiming, LoopTimingPublisher
 from hybrid_common.node_runner import run_node
 from hybrid_common.parameters import declare_graph_node, require
-from hybrid_common.qos import SENSOR_QOS, STATE_QOS, latest_only
 from hybrid_common.stamps import period_ns
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
@@ -69,11 +69,11 @@ class WallSensorNode(CountsDrops, FlushesLoopTiming, Node):
         self._states = StateInput(period_ns(self.period), clock_mode == 'realtime', self.joint_names, self._drops)
         self._out = WrenchStamped()
         self._out.header.frame_id = self.frame_id
-        self._pub = self.create_publisher(WrenchStamped, 'wrench', SENSOR_QOS)
-        self._timing = (LoopTimingPublisher(self, CONTROLLER_FIELDS, 'sensor_loop_timing')
+        self._pub = self.create_publisher(WRENCH.msg_type, WRENCH.name, WRENCH.profile)
+        self._timing = (LoopTimingPublisher(self, CONTROLLER_FIELDS, SENSOR_LOOP_TIMING.name)
                         if clock_mode == 'realtime' else None)
-        self._sub = self.create_subscription(JointState, 'joint_states', self._on_state,
-                                             STATE_QOS if clock_mode == 'lockstep' else latest_only(STATE_QOS))
+        self._sub = self.create_subscription(JOINT_STATES.msg_type, JOINT_STATES.name, self._on_state,
+                                             JOINT_STATES.reader_profile(SENSOR, clock_mode))
         self.get_logger().info(f'wrist sensor ready (frame {self.frame_id!r})')
 
     @property

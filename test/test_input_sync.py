@@ -1,0 +1,158 @@
+"""The follower's input synchroniser (hybrid_follower.input_sync) without ROS: pairing, order, watchdogs, drops."""
+
+import math
+
+import numpy as np
+import pytest
+from hybrid_common.validation import MessageError
+from hybrid_follower.input_sync import InputSynchroniser
+from hybrid_follower.safety import SafetyParams
+
+T = 0.01
+T_NS = 10_000_000
+
+
+def vec(x):
+    return np.full(6, float(x))
+
+
+class Sync:
+    """An InputSynchroniser with its drops recorded and a monotonic clock the test moves."""
+
+    def __init__(self, realtime=False, measured=True, **params):
+        self.drops: list[str] = []
+        self.now = 1_000_000_000
+        self.sync = InputSynchroniser(T, realtime, measured, SafetyParams(**params),
+                                      lambda reason, _detail: self.drops.append(reason), max_pending=5)
+
+    def step(self, k, leader=True, wrench=True, follower=True):
+        s = self.sync
+        if leader:
+            s.add_leader_state(k, vec(k), vec(10 + k), self.now)
+            if s.measured_acceleration:
+                s.add_leader_acceleration(k, vec(20 + k), self.now)
+        if wrench:
+            s.add_wrench(k, vec(30 + k), self.now)
+        if follower:
+            s.add_follower_state(k, vec(40 + k), vec(50 + k), self.now)
+
+    def next(self):
+        return self.sync.next_step(self.now)
+
+
+def test_lockstep_waits_for_every_input_of_the_step_in_any_order():
+    t = Sync()
+    s = t.sync
+    s.add_follower_state(0, vec(40), vec(50), t.now)
+    assert t.next() is None
+    s.add_wrench(0, vec(30), t.now)
+    s.add_leader_state(0, vec(0), vec(10), t.now)
+    assert t.next() is None  # q̈_l (measured) missing
+    s.add_leader_acceleration(0, vec(20), t.now)
+    step = t.next()
+    assert step.k == 0 and s.last_k == 0 and t.next() is None
+    np.testing.assert_array_equal(step.q, vec(40))
+    np.testing.assert_array_equal(step.qd, vec(50))
+    assert [a[0] for a in step.leader] == [0.0, 10.0, 20.0]
+    np.testing.assert_array_equal(step.wrench, vec(30))
+    assert t.drops == []
+
+
+def test_lockstep_steps_once_each_in_increasing_order():
+    t = Sync()
+    t.step(1, follower=False)
+    t.step(0)
+    t.sync.add_follower_state(1, vec(41), vec(51), t.now)
+    assert [t.next().k, t.next().k, t.next()] == [0, 1, None]
+
+
+def test_estimated_leader_acceleration_is_the_backward_difference():
+    t = Sync(measured=False)
+    t.step(0)
+    t.step(2)  # one state missed: divided by 2 T
+    first, second = t.next(), t.next()
+    np.testing.assert_array_equal(first.leader[2], np.zeros(6))
+    np.testing.assert_allclose(second.leader[2], (vec(12) - vec(10)) / (2 * T))
+
+
+def test_order_checks_and_a_late_sample_still_proves_its_input_alive():
+    t = Sync(max_lead_periods=10)
+    t.step(0)
+    t.next()
+    with pytest.raises(MessageError) as exc:
+        t.sync.add_follower_state(0, vec(0), vec(0), t.now)
+    assert exc.value.reason == 'stamp_backwards'
+    with pytest.raises(MessageError) as exc:
+        t.sync.add_wrench(11, vec(0), t.now)  # more than 10 steps ahead of the newest accepted step 0
+    assert exc.value.reason == 'stamp_future'
+    with pytest.raises(MessageError) as exc:
+        t.sync.add_leader_state(0, vec(0), vec(0), t.now)  # lockstep: the leader step already used
+    assert exc.value.reason == 'stamp_backwards'
+    with pytest.raises(MessageError) as exc:
+        t.sync.step_of(T_NS + 1, 'wrench')
+    assert exc.value.reason == 'stamp_off_grid'
+    assert t.sync.step_of(7 * T_NS, 'wrench') == 7
+    assert t.sync.newest_step('leader') == 0
+
+
+def test_realtime_accepts_the_same_leader_sample_for_two_follower_steps():
+    t = Sync(realtime=True)
+    t.step(0)
+    assert t.next().leader is not None
+    t.sync.add_leader_state(0, vec(0), vec(10), t.now)  # equal stamp: allowed in realtime
+    t.step(1, leader=False)
+    step = t.next()
+    assert step.k == 1 and step.leader[0][0] == 0.0  # the newest complete leader data (kept after step 0)
+    assert t.drops == []
+
+
+def test_lockstep_stale_leader_abandons_the_older_steps_and_answers_the_newest():
+    t = Sync(leader_stale_periods=3)
+    t.step(0)
+    t.next()
+    for k in (1, 2, 3):
+        t.step(k, leader=False)
+        assert t.next() is None  # not stale yet: waiting is the normal lockstep case
+    t.step(4, leader=False)  # 4 - 0 > 3: stale
+    step = t.next()
+    assert step.k == 4 and step.leader is None
+    np.testing.assert_array_equal(step.wrench, vec(34))
+    assert t.drops == ['unsynchronised'] * 6  # follower states 1-3 and wrenches 1-3
+    assert t.sync.age('leader', 4) == pytest.approx(4 * T)
+
+
+def test_a_full_buffer_drops_its_oldest_sample():
+    t = Sync()
+    for k in range(6):  # max_pending = 5
+        t.sync.add_wrench(k, vec(k), t.now)
+    assert t.drops == ['unsynchronised']
+    t.step(0, wrench=False)
+    assert t.next() is None  # the wrench of step 0 was the one dropped
+
+
+def test_unused_inputs_at_or_before_a_computed_step_count_as_unsynchronised():
+    t = Sync()
+    t.step(0, follower=False)  # the follower state of step 0 never comes
+    t.step(1)
+    assert t.next().k == 1 and t.next() is None
+    assert t.drops == ['unsynchronised'] * 3  # step 0's wrench, leader state and leader acceleration
+    with pytest.raises(MessageError) as exc:
+        t.sync.add_follower_state(0, vec(0), vec(0), t.now)  # too late now
+    assert exc.value.reason == 'stamp_backwards'
+
+
+def test_realtime_watchdogs_measure_monotonic_time():
+    t = Sync(realtime=True, leader_stale_periods=3, wrench_stale_periods=3, state_stale_periods=3)
+    assert not t.sync.check_own_state(t.now)  # nothing yet
+    t.step(0)
+    t.next()
+    t.now += 3 * T_NS
+    assert not t.sync.stale('leader', t.now, 1) and not t.sync.check_own_state(t.now)
+    t.now += 1
+    assert t.sync.stale('leader', t.now, 1) and t.sync.stale('wrench', t.now, 1)
+    assert t.sync.check_own_state(t.now) and t.sync.state_stale
+    t.step(1, leader=False, wrench=False)  # the own state returns, the others stay silent
+    assert not t.sync.state_stale
+    step = t.next()
+    assert step.k == 1 and step.leader is None and step.wrench is None
+    assert math.isnan(Sync().sync.age('wrench', 5))
