@@ -5,9 +5,9 @@ Inputs are what a message holds, as plain Python/numpy values: ``float64[]`` fie
 arrays, joint names as a sequence of strings, stamps as integer nanoseconds (``sec * 1e9 + nanosec``,
 see :func:`stamp_ns`), frame ids as strings. A check either returns the cleaned value or raises
 :class:`MessageError` whose ``reason`` is one of :data:`DROP_REASONS` (what the nodes count per
-reason and publish in their status) and whose text says what was wrong and what was expected.
+reason and report by name, ``dropped_<reason>`` on ``/diagnostics``) and whose text says what was wrong and what was expected.
 
-Reasons (stable order: the follower's status lists one count per reason in this order)
+Reasons (in the stable order in which the counters are kept and reported)
 
 =====================  ========================================================================
 ``length``             an array has the wrong number of values (or a trajectory > 1 point)

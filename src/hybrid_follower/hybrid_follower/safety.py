@@ -35,8 +35,9 @@ bit-identical to headless. Otherwise it replaces or modifies the command and say
                            non-finite, no command (mode FAULT).
 ``saturated``              a joint torque was clipped to the robot's torque limits.
 
-Mode (status [31]): 0 hybrid, 1 hybrid with target override, 2 pure position, 3 fault (no command
-published), 4 safe (a watchdog or guard replaced or modified the law's command; see flags).
+Mode (:data:`MODES`; the ``mode`` key of the follower's ``/diagnostics`` status, by name): hybrid,
+override (hybrid with the target_wrench override), position (pure position mode), fault (no command
+published), safe (a watchdog or guard replaced or modified the law's command; see the flags).
 Recovery is automatic: every step starts from the nominal law again.
 """
 
@@ -63,7 +64,7 @@ from hybrid_follower.safety_params import safety_params_from as safety_params_fr
 FLAGS: tuple[str, ...] = ('leader_stale', 'wrench_stale', 'state_stale', 'kinematic_singularity',
                           'euler_singularity', 'force_limit', 'non_finite', 'saturated')
 FLAG = {name: 1 << i for i, name in enumerate(FLAGS)}
-"""Bit of each flag in status ``flags``."""
+"""Bit of each flag in a step's flag word (reported by name in the ``flags`` key of ``/diagnostics``)."""
 
 MODE_HYBRID, MODE_OVERRIDE, MODE_POSITION, MODE_FAULT, MODE_SAFE = 0, 1, 2, 3, 4
 MODES = {MODE_HYBRID: 'hybrid', MODE_OVERRIDE: 'override', MODE_POSITION: 'position', MODE_FAULT: 'fault',
