@@ -13,7 +13,7 @@ ARGS ?=
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 export MPLBACKEND ?= Agg
 
-.PHONY: venv run test lint report bench compare clean-venv
+.PHONY: venv run test lint report bench compare readme clean-venv
 
 venv: $(STAMP)
 
@@ -39,6 +39,11 @@ compare: $(STAMP)
 
 bench: $(STAMP)
 	$(PY) scripts/bench.py --json runs/bench.json
+
+# README tables from run outputs: runs/all/summary.json (run_all.py --all --mode headless --out runs/all)
+# and runs/bench.json (make bench); a missing one leaves its tables as they are.
+readme: $(STAMP)
+	$(PY) scripts/readme_tables.py
 
 # Every check runs (one report of everything); the target fails if any of them failed.
 lint: $(STAMP)

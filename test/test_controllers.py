@@ -1,6 +1,6 @@
 """The comparison laws (hybrid_follower.controllers): each does what its family promises, on the default
-scenario, checked against a computed expectation; the factory, the gains' tuning rule, bounded
-integrators and the comparison runner.
+scenario, checked against a computed expectation; the factory, the gains' tuning rule and bounded
+integrators (the comparison runner: test_comparison.py).
 
 Expectations (a law at rest in contact, wall of stiffness k at y_w, leader at y_l):
 * impedance / admittance: F = F_d + K (y_l - y) and F = wall(y)  ->  for a spring wall
@@ -11,18 +11,13 @@ Expectations (a law at rest in contact, wall of stiffness k at y_w, leader at y_
 """
 
 import copy
-import importlib.util
-import math
 import re
-import sys
 
 import numpy as np
 import pytest
 from arm_sim.contact import repulsive_force
 from arm_sim.ik import solve_ik
 from arm_sim.model import ArmModel
-from arm_sim.plant import PlantDivergedError
-from conftest import ROOT
 from hybrid_analysis.analysis import COL
 from hybrid_analysis.stability import mobility_along_normal
 from hybrid_bringup.headless import HeadlessSimulation
@@ -321,56 +316,3 @@ def test_yoshikawa_position_and_force_converge():
         assert abs(ts_exact[-1, COL[lcol]] - ts_exact[-1, COL[col]]) < 1e-5
     assert ts_exact[-1, COL['fy']] == pytest.approx(20.0, rel=1e-3)
 
-
-# --- the comparison runner ---------------------------------------------------------------------------
-def _compare_module():
-    spec = importlib.util.spec_from_file_location('compare_script', ROOT / 'scripts' / 'compare.py')
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules['compare_script'] = mod
-    spec.loader.exec_module(mod)
-    return mod
-
-
-def test_compare_quick_writes_the_report_and_uses_its_cache(tmp_path, capsys):
-    compare = _compare_module()
-    args = ['--quick', '--out', str(tmp_path / 'report'), '--cache', str(tmp_path / 'cache')]
-    assert compare.main(args) == 0
-    text = (tmp_path / 'report' / 'comparison.md').read_text()
-    for law in ('hybrid_thesis', 'raibert_craig', 'yoshikawa', 'parallel', 'impedance', 'admittance', 'position'):
-        assert f'| {law} |' in text
-    images = list((tmp_path / 'report' / 'img').glob('*.png'))
-    assert images and sum(p.stat().st_size for p in images) < 1_000_000
-    assert len(list((tmp_path / 'cache').glob('*.json'))) >= 14
-    capsys.readouterr()
-    assert compare.main(args) == 0
-    err = capsys.readouterr().err
-    assert err.count('(cached)') == 14
-
-
-def test_a_diverging_plant_is_an_unstable_result_not_a_crash(monkeypatch):
-    compare = _compare_module()
-
-    def boom(self, steps=None):
-        raise PlantDivergedError('plant state became non-finite')
-    monkeypatch.setattr(compare.HeadlessSimulation, 'run', boom)
-    rec = compare.simulate('circle_step', 'impedance', 1.0, 'headless', '/tmp')
-    assert rec['status'] == 'unstable' and rec['metrics']['stable'] is False
-    assert 'PlantDivergedError' in rec['metrics']['unstable_reason']
-
-
-def test_comparison_metrics_match_their_definitions():
-    """Overshoot, settling and the error RMS on a synthetic record with known answers."""
-    compare = _compare_module()
-    sc = load_scenario('const_step').with_duration(10.0)
-    ts = run(sc)
-    m = compare.comparison_metrics(ts, sc)
-    t, fy, fd = ts[:, 0], ts[:, COL['fy']], ts[:, COL['fdy']]
-    k0 = int(np.argmax(fy >= 1.0))
-    window = (t >= t[k0]) & (t <= t[k0] + 1.0)
-    assert m['first_contact_overshoot_pct'] == pytest.approx((fy[window].max() - 10.0) / 10.0 * 100.0)
-    assert m['stable'] and m['finite']
-    keep = (t >= 6.0)
-    assert m['normal_force_rms_error_N'] == pytest.approx(math.sqrt(np.mean((fd[keep] - fy[keep]) ** 2)))
-    st = m['force_settling_time_s']
-    assert st is not None and np.all(np.abs(fy[(t >= t[k0] + st) & (t < 5.0)] - 10.0) <= 0.5)
-    assert np.abs(fy[int(np.searchsorted(t, t[k0] + st)) - 1] - 10.0) > 0.5

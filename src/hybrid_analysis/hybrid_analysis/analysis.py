@@ -31,10 +31,24 @@ from hybrid_bringup.headless import TIMESERIES_COLUMNS
 from hybrid_bringup.scenario import Scenario
 
 CONTACT_THRESHOLD_N = 1e-3
+"""A sample is in contact when the measured |F| (force part) exceeds this [N]."""
+
 IMPACT_WINDOW_S = 1.0
-SETTLE_TIME_S = 5.0
+"""The impact after first contact: ``peak_impact_force_N`` is the largest |F| within this long after it [s]."""
+
+SETTLING_TIME_S = 5.0
+"""Start of the settled part of a run: the error and force figures of merit are taken over t ≥ 5 s
+(DESIGN section 10), here, in the comparison metrics and in the report's checks."""
+
 STEP_EXCLUSION_S = 1.0
+"""The transient after a step in F_d: this long after each step is left out of the force-error figures
+(DESIGN section 10); the report looks for the step's spike inside it [s]."""
+
+SAMPLE_TIME_TOLERANCE_S = 1e-9
+"""Slack when a sample time (k T in floating point) is compared with the edge of a time window [s]."""
+
 COL = {name: i for i, name in enumerate(TIMESERIES_COLUMNS)}
+"""Column index of each ``timeseries.csv`` column (DESIGN section 10) in a time-series array."""
 
 
 def _block(ts: np.ndarray, first: str, n: int = 6) -> np.ndarray:
@@ -65,52 +79,77 @@ def _rms(x: np.ndarray) -> float | None:
     return None if x.size == 0 else float(np.sqrt(np.mean(np.sum(x * x, axis=1))))
 
 
-def compute_metrics(ts: np.ndarray, scenario: Scenario, *, mode: str, wall_time_s: float,
-                    dropped_messages: int = 0, saturated_steps: int = 0) -> dict[str, Any]:
-    t = ts[:, COL['t']]
-    control = scenario.follower.control
-    s_p, s_f = control.selection_position.astype(bool), control.effective_selection_force.astype(bool)
+def after_settling(t: np.ndarray) -> np.ndarray:
+    """Mask of the samples at t ≥ :data:`SETTLING_TIME_S`."""
+    return t >= SETTLING_TIME_S - SAMPLE_TIME_TOLERANCE_S
+
+
+def step_transient(t: np.ndarray, t_step: float) -> np.ndarray:
+    """Mask of the samples in [t_step, t_step + :data:`STEP_EXCLUSION_S`): the transient of a step in F_d."""
+    return (t >= t_step - SAMPLE_TIME_TOLERANCE_S) & (t < t_step + STEP_EXCLUSION_S - SAMPLE_TIME_TOLERANCE_S)
+
+
+def outside_step_transients(t: np.ndarray, step_times: tuple[float, ...] | list[float]) -> np.ndarray:
+    """Mask of the samples outside every step transient (:func:`step_transient`) of ``step_times``."""
+    keep = np.ones(len(t), dtype=bool)
+    for t_step in step_times:
+        keep &= ~step_transient(t, t_step)
+    return keep
+
+
+def _tracking_errors(ts: np.ndarray, scenario: Scenario, late: np.ndarray) -> dict[str, Any]:
+    """RMS and max of X_l - X on the position-controlled axes (S_p) over the settled samples."""
+    s_p = scenario.follower.control.selection_position.astype(bool)
     err = task_errors(ts)
-    late = t >= SETTLE_TIME_S - 1e-9
-    pos_axes = np.flatnonzero(s_p[:3])
-    rot_axes = 3 + np.flatnonzero(s_p[3:])
-    pos_err = err[late][:, pos_axes]
-    rot_err = err[late][:, rot_axes]
-    force = _block(ts, 'fx')
-    force_desired = _block(ts, 'fdx')
-    force_mag = np.linalg.norm(force[:, :3], axis=1)
-    force_rms = None
-    if s_f.any():
-        keep = late.copy()
-        for ts_step in scenario.follower.force_reference.step_times:
-            keep &= ~((t >= ts_step - 1e-9) & (t < ts_step + STEP_EXCLUSION_S - 1e-9))
-        force_rms = _rms((force_desired - force)[keep][:, np.flatnonzero(s_f)])
-    in_contact = force_mag > CONTACT_THRESHOLD_N
-    first_contact = None
-    peak_impact = None
-    contact_fraction = None
-    if in_contact.any():
-        k0 = int(np.argmax(in_contact))
-        first_contact = float(t[k0])
-        window = (t >= t[k0]) & (t <= t[k0] + IMPACT_WINDOW_S)
-        peak_impact = float(force_mag[window].max())
-        contact_fraction = float(in_contact[k0:].mean())
-    duration = round(float(t[-1] + scenario.control_period), 9) if len(t) else 0.0
+    pos_err = err[late][:, np.flatnonzero(s_p[:3])]
+    rot_err = err[late][:, 3 + np.flatnonzero(s_p[3:])]
     return {
-        'scenario': scenario.name,
-        'mode': mode,
-        'controller': control.controller,
-        'duration_s': duration,
-        'wall_time_s': float(wall_time_s),
-        'real_time_factor': float(duration / wall_time_s) if wall_time_s > 0 else None,
         'rms_position_error_m': _rms(pos_err),
         'rms_orientation_error_rad': _rms(rot_err),
         'max_position_error_after_5s_m': float(np.linalg.norm(pos_err, axis=1).max()) if pos_err.size else None,
-        'force_error_rms_N': force_rms,
+    }
+
+
+def _force_error_rms(ts: np.ndarray, scenario: Scenario, late: np.ndarray) -> float | None:
+    """RMS of F_d - F on the force-controlled axes (S_f), settled and outside the step transients."""
+    s_f = scenario.follower.control.effective_selection_force.astype(bool)
+    if not s_f.any():
+        return None
+    keep = late & outside_step_transients(ts[:, COL['t']], scenario.follower.force_reference.step_times)
+    return _rms((_block(ts, 'fdx') - _block(ts, 'fx'))[keep][:, np.flatnonzero(s_f)])
+
+
+def _contact_figures(t: np.ndarray, force_mag: np.ndarray) -> dict[str, float | None]:
+    """First contact (|F| > :data:`CONTACT_THRESHOLD_N`), the impact peak after it and the share in contact."""
+    in_contact = force_mag > CONTACT_THRESHOLD_N
+    if not in_contact.any():
+        return {'first_contact_time_s': None, 'peak_impact_force_N': None, 'contact_fraction_after_first_contact': None}
+    k0 = int(np.argmax(in_contact))
+    window = (t >= t[k0]) & (t <= t[k0] + IMPACT_WINDOW_S)
+    return {'first_contact_time_s': float(t[k0]), 'peak_impact_force_N': float(force_mag[window].max()),
+            'contact_fraction_after_first_contact': float(in_contact[k0:].mean())}
+
+
+def compute_metrics(ts: np.ndarray, scenario: Scenario, *, mode: str, wall_time_s: float,
+                    dropped_messages: int = 0, saturated_steps: int = 0) -> dict[str, Any]:
+    """The figures of merit of one run (module docstring; DESIGN section 10) from its time series."""
+    t = ts[:, COL['t']]
+    late = after_settling(t)
+    force_desired = _block(ts, 'fdx')
+    force_mag = np.linalg.norm(_block(ts, 'fx')[:, :3], axis=1)
+    duration = round(float(t[-1] + scenario.control_period), 9) if len(t) else 0.0
+    contact = _contact_figures(t, force_mag)
+    return {
+        'scenario': scenario.name,
+        'mode': mode,
+        'controller': scenario.follower.control.controller,
+        'duration_s': duration,
+        'wall_time_s': float(wall_time_s),
+        'real_time_factor': float(duration / wall_time_s) if wall_time_s > 0 else None,
+        **_tracking_errors(ts, scenario, late),
+        'force_error_rms_N': _force_error_rms(ts, scenario, late),
         'peak_force_N': float(force_mag.max()) if len(force_mag) else 0.0,
-        'first_contact_time_s': first_contact,
-        'peak_impact_force_N': peak_impact,
-        'contact_fraction_after_first_contact': contact_fraction,
+        **contact,
         'final_force_N': float(force_mag[-1]) if len(force_mag) else 0.0,
         'final_desired_force_N': float(np.linalg.norm(force_desired[-1, :3])) if len(force_desired) else 0.0,
         'dropped_messages': int(dropped_messages),
@@ -145,13 +184,10 @@ def write_metrics(metrics: dict[str, Any], path: Path) -> None:
 _AXIS_LABELS = ('x', 'y', 'z', 'φ', 'θ', 'ψ')
 
 
-def plot_run(ts: np.ndarray, scenario: Scenario, model: ArmModel, out_dir: Path) -> list[Path]:
-    """Figures in the layout of the thesis's 5.3-5.13: errors, velocity errors, force; XYZ path."""
-    import matplotlib
-    matplotlib.use('Agg')
+def _plot_errors_force(ts: np.ndarray, scenario: Scenario, model: ArmModel, path: Path) -> None:
+    """Position, orientation and velocity errors and the normal force over time (thesis Figs. 5.3-5.13)."""
     import matplotlib.pyplot as plt
 
-    out_dir.mkdir(parents=True, exist_ok=True)
     t = ts[:, COL['t']]
     control = scenario.follower.control
     s_p = control.selection_position.astype(bool)
@@ -184,9 +220,13 @@ def plot_run(ts: np.ndarray, scenario: Scenario, model: ArmModel, out_dir: Path)
             ax.legend(loc='upper right', fontsize=8)
     fig.suptitle(f'{scenario.name} (thesis Fig. {scenario.thesis_figure}): {control.controller}')
     fig.tight_layout()
-    errors_png = out_dir / 'errors_force.png'
-    fig.savefig(errors_png, dpi=90)
+    fig.savefig(path, dpi=90)
     plt.close(fig)
+
+
+def _plot_path(ts: np.ndarray, scenario: Scenario, path: Path) -> None:
+    """The follower's and the leader's XYZ paths with the wall plane."""
+    import matplotlib.pyplot as plt
 
     fig = plt.figure(figsize=(7, 6))
     ax = fig.add_subplot(projection='3d')
@@ -201,9 +241,19 @@ def plot_run(ts: np.ndarray, scenario: Scenario, model: ArmModel, out_dir: Path)
     ax.set_zlabel('z [m]')
     ax.set_title(f'{scenario.name}: XYZ path, wall y = {ys} m')
     ax.legend()
-    path_png = out_dir / 'path_xyz.png'
-    fig.savefig(path_png, dpi=90)
+    fig.savefig(path, dpi=90)
     plt.close(fig)
+
+
+def plot_run(ts: np.ndarray, scenario: Scenario, model: ArmModel, out_dir: Path) -> list[Path]:
+    """Figures in the layout of the thesis's 5.3-5.13: errors, velocity errors, force; XYZ path."""
+    import matplotlib
+    matplotlib.use('Agg')
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    errors_png, path_png = out_dir / 'errors_force.png', out_dir / 'path_xyz.png'
+    _plot_errors_force(ts, scenario, model, errors_png)
+    _plot_path(ts, scenario, path_png)
     return [errors_png, path_png]
 
 

@@ -19,11 +19,22 @@ import numpy as np
 from arm_sim.model import ArmModel
 from hybrid_bringup.scenario import Scenario, load_scenario
 
-from hybrid_analysis.analysis import COL, read_timeseries_csv
+from hybrid_analysis.analysis import (
+    COL,
+    CONTACT_THRESHOLD_N,
+    SETTLING_TIME_S,
+    STEP_EXCLUSION_S,
+    after_settling,
+    read_timeseries_csv,
+    step_transient,
+)
 
 REPORT_DIR = Path('report')
 """Default output folder of the report command (relative to the working directory; the repository keeps
 its report in ``report/``)."""
+
+SPIKE_FACTOR = 1.2
+"""A force spike (at first impact, at a step of F_d) is a peak above 120 % of the F_d it overshoots."""
 
 Metrics = dict[str, Any]
 
@@ -39,13 +50,13 @@ class Observation:
 def _converges(m: Metrics, ts: np.ndarray, sc: Scenario) -> tuple[bool, str]:
     pos, rot = m['rms_position_error_m'], m['rms_orientation_error_rad']
     ok = pos is not None and rot is not None and pos < 1e-3 and rot < 1e-2
-    return ok, f'RMS S_p error after 5 s: {pos:.2e} m, {rot:.2e} rad (< 1 mm, < 0.01 rad)'
+    return ok, f'RMS S_p error after {SETTLING_TIME_S:g} s: {pos:.2e} m, {rot:.2e} rad (< 1 mm, < 0.01 rad)'
 
 
 def _force_tracks(limit: float) -> Callable[[Metrics, np.ndarray, Scenario], tuple[bool, str]]:
     def check(m: Metrics, ts: np.ndarray, sc: Scenario) -> tuple[bool, str]:
         f = m['force_error_rms_N']
-        return f is not None and f < limit, f'force RMS error after 5 s: {f:.3g} N (< {limit} N)'
+        return f is not None and f < limit, f'force RMS error after {SETTLING_TIME_S:g} s: {f:.3g} N (< {limit} N)'
     return check
 
 
@@ -55,16 +66,22 @@ def _impact_spike(m: Metrics, ts: np.ndarray, sc: Scenario) -> tuple[bool, str]:
         return False, 'never in contact'
     f_d = sc.follower.force_reference.magnitude(t0)
     peak = m['peak_impact_force_N']
-    return peak > 1.2 * f_d, f'first contact at {t0:.2f} s, peak {peak:.1f} N vs F_d {f_d:.1f} N (> 120 %)'
+    return peak > SPIKE_FACTOR * f_d, (f'first contact at {t0:.2f} s, peak {peak:.1f} N vs F_d {f_d:.1f} N '
+                                       f'(> {SPIKE_FACTOR * 100:g} %)')
 
 
 def _step_spike(m: Metrics, ts: np.ndarray, sc: Scenario) -> tuple[bool, str]:
-    t = ts[:, COL['t']]
-    window = (t >= 5.0) & (t < 6.0)
+    steps = sc.follower.force_reference.step_times
+    if not steps:
+        return False, 'no step in F_d'
+    t_step, t = steps[0], ts[:, COL['t']]
+    window = step_transient(t, t_step)
     if not window.any():
-        return False, 'run shorter than 6 s'
+        return False, f'run shorter than {t_step + STEP_EXCLUSION_S:g} s'
     peak = float(ts[window, COL['fy']].max())
-    return peak > 1.2 * 20.0, f'peak force in [5, 6) s: {peak:.1f} N vs new F_d 20 N (> 120 %)'
+    f_new = sc.follower.force_reference.magnitude(t_step)
+    return peak > SPIKE_FACTOR * f_new, (f'peak force in [{t_step:g}, {t_step + STEP_EXCLUSION_S:g}) s: {peak:.1f} N '
+                                         f'vs new F_d {f_new:g} N (> {SPIKE_FACTOR * 100:g} %)')
 
 
 def _never_contacts(m: Metrics, ts: np.ndarray, sc: Scenario) -> tuple[bool, str]:
@@ -72,16 +89,21 @@ def _never_contacts(m: Metrics, ts: np.ndarray, sc: Scenario) -> tuple[bool, str
     return t0 is None, 'no contact in the whole run' if t0 is None else f'contact at {t0:.2f} s'
 
 
+def _settled_mean_normal_force(ts: np.ndarray) -> float:
+    late = after_settling(ts[:, COL['t']])
+    return float(ts[late, COL['fy']].mean()) if late.any() else 0.0
+
+
 def _presses_harder(m: Metrics, ts: np.ndarray, sc: Scenario) -> tuple[bool, str]:
-    late = ts[:, COL['t']] >= 5.0
-    mean = float(ts[late, COL['fy']].mean()) if late.any() else 0.0
-    return mean > 5.0, f'mean normal force after 5 s: {mean:.1f} N (> 5 N; position_exact presses ~0 N)'
+    mean = _settled_mean_normal_force(ts)
+    return mean > 5.0, (f'mean normal force after {SETTLING_TIME_S:g} s: {mean:.1f} N '
+                        '(> 5 N; position_exact presses ~0 N)')
 
 
 def _exact_force_small(m: Metrics, ts: np.ndarray, sc: Scenario) -> tuple[bool, str]:
-    late = ts[:, COL['t']] >= 5.0
-    mean = float(ts[late, COL['fy']].mean()) if late.any() else 0.0
-    return mean < 1.0, f'mean normal force after 5 s: {mean:.2f} N ("within an acceptable range", < 1 N)'
+    mean = _settled_mean_normal_force(ts)
+    return mean < 1.0, (f'mean normal force after {SETTLING_TIME_S:g} s: {mean:.2f} N '
+                        '("within an acceptable range", < 1 N)')
 
 
 CONVERGES = Observation('position/velocity errors on the S_p axes converge to zero', _converges)
@@ -112,6 +134,62 @@ def check_scenario(name: str, metrics: Metrics, ts: np.ndarray, scenario: Scenar
     return [(o.text, *o.check(metrics, ts, scenario)) for o in OBSERVATIONS.get(name, [])]
 
 
+def _arm_points(model: ArmModel, data: Any, q: np.ndarray) -> np.ndarray:
+    """Base, every joint origin and the flange at configuration q (world frame)."""
+    import pinocchio as pin
+
+    pin.forwardKinematics(model.model, data, q)
+    pin.updateFramePlacements(model.model, data)
+    pts = [np.zeros(3)] + [data.oMi[j].translation.copy() for j in range(1, model.model.njoints)]
+    pts.append(data.oMf[model.flange_frame_id].translation.copy())
+    return np.array(pts)
+
+
+def _draw_arm(ax: Any, model: ArmModel, data: Any, ts: np.ndarray, k: int, alpha: float = 1.0) -> None:
+    """The follower arm at sample k and, in contact, the force on the wall as a red arrow."""
+    pts = _arm_points(model, data, ts[k, COL['q1']:COL['q1'] + 6])
+    ax.plot(pts[:, 0], pts[:, 1], pts[:, 2], '-o', color='tab:blue', alpha=alpha, lw=3, ms=3)
+    f = ts[k, COL['fx']:COL['fx'] + 3]
+    if np.linalg.norm(f) > CONTACT_THRESHOLD_N:
+        tip = pts[-1]
+        ax.quiver(tip[0], tip[1], tip[2], *(f / 40.0), color='tab:red', lw=2)
+
+
+def _draw_scene(ax: Any, scenario: Scenario, ts: np.ndarray) -> None:
+    """The wall plane, the leader's path and the fixed view of Figure 5.1."""
+    xx, zz = np.meshgrid(np.linspace(-0.5, 0.5, 2), np.linspace(0.0, 1.6, 2))
+    ax.plot_surface(xx, np.full_like(xx, scenario.wall.offset), zz, alpha=0.15, color='gray')
+    lead = ts[:, COL['xl']:COL['xl'] + 3]
+    ax.plot(lead[:, 0], lead[:, 1], lead[:, 2], 'k--', lw=1, label="leader's path")
+    ax.set_xlim(-0.8, 0.8)
+    ax.set_ylim(-0.2, 1.2)
+    ax.set_zlim(0.0, 1.6)
+    ax.set_xlabel('x [m]')
+    ax.set_ylabel('y [m]')
+    ax.set_zlabel('z [m]')
+    ax.view_init(elev=20, azim=-35)
+
+
+def _animate_system(scenario: Scenario, ts: np.ndarray, model: ArmModel, data: Any, gif: Path) -> None:
+    """The arm moving through the run, about 80 frames at 10 fps."""
+    import matplotlib.pyplot as plt
+    from matplotlib.animation import FuncAnimation, PillowWriter
+
+    t = ts[:, COL['t']]
+    fig = plt.figure(figsize=(5, 4.5))
+    ax = fig.add_subplot(projection='3d')
+    frames = list(range(0, len(t), max(1, len(t) // 80)))
+
+    def update(k: int) -> list[Any]:
+        ax.cla()
+        _draw_scene(ax, scenario, ts)
+        _draw_arm(ax, model, data, ts, k)
+        ax.set_title(f'{scenario.name}  t = {t[k]:.1f} s')
+        return []
+    FuncAnimation(fig, update, frames=frames).save(gif, writer=PillowWriter(fps=10), dpi=60)
+    plt.close(fig)
+
+
 def draw_system(scenario: Scenario, ts: np.ndarray, path: Path, times: tuple[float, ...] = (0.0, 0.5, 3.0, 6.0),
                 gif: Path | None = None) -> None:
     """Figure 5.1 style: the arm drawn from its kinematics at a few instants, the wall, the leader's
@@ -119,67 +197,24 @@ def draw_system(scenario: Scenario, ts: np.ndarray, path: Path, times: tuple[flo
     import matplotlib
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
-    import pinocchio as pin
 
     model = ArmModel(scenario.robot)
     data = model.new_data()
     t = ts[:, COL['t']]
-
-    def skeleton(q: np.ndarray) -> np.ndarray:
-        pin.forwardKinematics(model.model, data, q)
-        pin.updateFramePlacements(model.model, data)
-        pts = [np.zeros(3)] + [data.oMi[j].translation.copy() for j in range(1, model.model.njoints)]
-        pts.append(data.oMf[model.flange_frame_id].translation.copy())
-        return np.array(pts)
-
-    def frame(ax, k: int, alpha: float = 1.0) -> None:
-        pts = skeleton(ts[k, COL['q1']:COL['q1'] + 6])
-        ax.plot(pts[:, 0], pts[:, 1], pts[:, 2], '-o', color='tab:blue', alpha=alpha, lw=3, ms=3)
-        f = ts[k, COL['fx']:COL['fx'] + 3]
-        if np.linalg.norm(f) > 1e-3:
-            tip = pts[-1]
-            ax.quiver(tip[0], tip[1], tip[2], *(f / 40.0), color='tab:red', lw=2)
-
-    def scene(ax) -> None:
-        xx, zz = np.meshgrid(np.linspace(-0.5, 0.5, 2), np.linspace(0.0, 1.6, 2))
-        ax.plot_surface(xx, np.full_like(xx, scenario.wall.offset), zz, alpha=0.15, color='gray')
-        lead = ts[:, COL['xl']:COL['xl'] + 3]
-        ax.plot(lead[:, 0], lead[:, 1], lead[:, 2], 'k--', lw=1, label="leader's path")
-        ax.set_xlim(-0.8, 0.8)
-        ax.set_ylim(-0.2, 1.2)
-        ax.set_zlim(0.0, 1.6)
-        ax.set_xlabel('x [m]')
-        ax.set_ylabel('y [m]')
-        ax.set_zlabel('z [m]')
-        ax.view_init(elev=20, azim=-35)
-
     fig = plt.figure(figsize=(7, 6))
     ax = fig.add_subplot(projection='3d')
-    scene(ax)
+    _draw_scene(ax, scenario, ts)
     ks = [int(np.argmin(np.abs(t - ti))) for ti in times]
     for i, k in enumerate(ks):
-        frame(ax, k, alpha=0.3 + 0.7 * (i + 1) / len(ks))
+        _draw_arm(ax, model, data, ts, k, alpha=0.3 + 0.7 * (i + 1) / len(ks))
     ax.set_title(f'{scenario.name}: follower at t = {", ".join(f"{t[k]:.1f}" for k in ks)} s; '
                  'wall y = 0.8 m; red: force on the wall')
     ax.legend(loc='upper left')
     fig.tight_layout()
     fig.savefig(path, dpi=80)
     plt.close(fig)
-    if gif is None:
-        return
-    from matplotlib.animation import FuncAnimation, PillowWriter
-    fig = plt.figure(figsize=(5, 4.5))
-    ax = fig.add_subplot(projection='3d')
-    frames = list(range(0, len(t), max(1, len(t) // 80)))
-
-    def update(k: int):
-        ax.cla()
-        scene(ax)
-        frame(ax, k)
-        ax.set_title(f'{scenario.name}  t = {t[k]:.1f} s')
-        return []
-    FuncAnimation(fig, update, frames=frames).save(gif, writer=PillowWriter(fps=10), dpi=60)
-    plt.close(fig)
+    if gif is not None:
+        _animate_system(scenario, ts, model, data, gif)
 
 
 def _copy_small(src: Path, dst: Path) -> None:
@@ -197,56 +232,73 @@ def _fmt(v: Any) -> str:
     return str(v)
 
 
+Row = tuple[str, str, Metrics, bool, list[tuple[str, bool, str]]]
+
+
+def _scenario_section(name: str, run: Path, img: Path) -> tuple[Row, str]:
+    """One scenario: its summary row and its section (checks and figures; figures copied into ``img``)."""
+    metrics = json.loads((run / 'metrics.json').read_text())
+    ts = read_timeseries_csv(run / 'timeseries.csv')
+    scenario = load_scenario(run / 'scenario.yaml')
+    checks = check_scenario(name, metrics, ts, scenario)
+    passed = all(ok for _, ok, _ in checks)
+    figures = []
+    for png in ('errors_force.png', 'path_xyz.png'):
+        if (run / 'plots' / png).exists():
+            _copy_small(run / 'plots' / png, img / f'{name}_{png}')
+            figures.append(f'![{name} {png}](img/{name}_{png})')
+    lines = [f'## {name} (thesis Fig. {scenario.thesis_figure})', '', scenario.description, '',
+             '| thesis observation | result | evidence |', '|---|---|---|']
+    lines += [f'| {text} | {"PASS" if ok else "FAIL"} | {why} |' for text, ok, why in checks]
+    lines += ['', *figures, '']
+    return (name, scenario.thesis_figure, metrics, passed, checks), '\n'.join(lines)
+
+
+def _system_figure(run: Path, img: Path) -> list[str]:
+    """The Figure 5.1-style drawing of ``run`` (circle_step) and its caption; nothing if it was not run."""
+    if not run.exists():
+        return []
+    draw_system(load_scenario(run / 'scenario.yaml'), read_timeseries_csv(run / 'timeseries.csv'), img / 'system.png',
+                gif=img / 'system.gif')
+    return ['![the system: follower arm, wall, leader path, force](img/system.png)', '',
+            '*The follower arm of `circle_step` drawn from its kinematics at four instants (darker = later), '
+            'the wall y = 0.8 m, the leader\'s path and the force on the wall (red). '
+            '[Animation](img/system.gif).*', '']
+
+
+def _summary_table(rows: list[Row], modes: set[str]) -> list[str]:
+    """Provenance line, one row of figures and pass/fail per scenario, and the known differences."""
+    lines = [f'Generated by `make report` (`scripts/run_all.py --all`), mode: {", ".join(sorted(modes))}. '
+             'Pass/fail marks are computed from each run\'s metrics by `hybrid_analysis/report.py`.', '',
+             '| scenario | fig. | observations | rms pos m | rms orient rad | force rms N | peak F N | '
+             'first contact s | impact peak N | dropped | RTF |',
+             '|---|---|---|---|---|---|---|---|---|---|---|']
+    for name, fig_no, m, passed, checks in rows:
+        mark = f'{"PASS" if passed else "FAIL"} ({sum(ok for _, ok, _ in checks)}/{len(checks)})'
+        lines.append(f'| {name} | {fig_no} | {mark} | {_fmt(m["rms_position_error_m"])} | '
+                     f'{_fmt(m["rms_orientation_error_rad"])} | {_fmt(m["force_error_rms_N"])} | '
+                     f'{_fmt(m["peak_force_N"])} | {_fmt(m["first_contact_time_s"])} | '
+                     f'{_fmt(m["peak_impact_force_N"])} | {m["dropped_messages"]} | {_fmt(m["real_time_factor"])} |')
+    return lines + ['', 'Known differences from the thesis: first contact at ≈ 0.4 s rather than ≈ 2 s (the approach '
+                    'speed w K_fp F_d / K_fd depends on the mobility w, i.e. on the COM directions and IK branch the '
+                    'thesis does not state); the pure-position scenarios use the spring–damper wall (the repulsive '
+                    'field reaches 50 mm in front of the wall, so a 4 mm offset cannot lose contact with it).', '']
+
+
 def write_report(runs_dir: Path, out_dir: Path = REPORT_DIR) -> Path:
     """Build ``out_dir/index.md`` (+ images) from a ``run_all.py --all`` folder."""
     img = out_dir / 'img'
     img.mkdir(parents=True, exist_ok=True)
-    rows, sections = [], []
     names = [n for n in OBSERVATIONS if (runs_dir / n / 'metrics.json').exists()]
+    rows, sections = [], []
     for name in names:
-        run = runs_dir / name
-        metrics = json.loads((run / 'metrics.json').read_text())
-        ts = read_timeseries_csv(run / 'timeseries.csv')
-        scenario = load_scenario(run / 'scenario.yaml')
-        checks = check_scenario(name, metrics, ts, scenario)
-        passed = all(ok for _, ok, _ in checks)
-        rows.append((name, scenario.thesis_figure, metrics, passed, checks))
-        figures = []
-        for png in ('errors_force.png', 'path_xyz.png'):
-            if (run / 'plots' / png).exists():
-                _copy_small(run / 'plots' / png, img / f'{name}_{png}')
-                figures.append(f'![{name} {png}](img/{name}_{png})')
-        lines = [f'## {name} (thesis Fig. {scenario.thesis_figure})', '', scenario.description, '',
-                 '| thesis observation | result | evidence |', '|---|---|---|']
-        lines += [f'| {text} | {"PASS" if ok else "FAIL"} | {why} |' for text, ok, why in checks]
-        lines += ['', *figures, '']
-        sections.append('\n'.join(lines))
-    first = runs_dir / 'circle_step'
+        row, section = _scenario_section(name, runs_dir / name, img)
+        rows.append(row)
+        sections.append(section)
     header = ['# Chapter 5 of the thesis, reproduced through the ROS 2 node graph', '']
-    if first.exists():
-        sc = load_scenario(first / 'scenario.yaml')
-        ts = read_timeseries_csv(first / 'timeseries.csv')
-        draw_system(sc, ts, img / 'system.png', gif=img / 'system.gif')
-        header += ['![the system: follower arm, wall, leader path, force](img/system.png)', '',
-                   '*The follower arm of `circle_step` drawn from its kinematics at four instants (darker = later), '
-                   'the wall y = 0.8 m, the leader\'s path and the force on the wall (red). '
-                   '[Animation](img/system.gif).*', '']
-    modes = {json.loads((runs_dir / n / 'metrics.json').read_text())['mode'] for n in names}
-    header += [f'Generated by `make report` (`scripts/run_all.py --all`), mode: {", ".join(sorted(modes))}. '
-               'Pass/fail marks are computed from each run\'s metrics by `hybrid_follower/report.py`.', '',
-               '| scenario | fig. | observations | rms pos m | rms orient rad | force rms N | peak F N | '
-               'first contact s | impact peak N | dropped | RTF |',
-               '|---|---|---|---|---|---|---|---|---|---|---|']
-    for name, fig_no, m, passed, checks in rows:
-        mark = f'{"PASS" if passed else "FAIL"} ({sum(ok for _, ok, _ in checks)}/{len(checks)})'
-        header.append(f'| {name} | {fig_no} | {mark} | {_fmt(m["rms_position_error_m"])} | '
-                      f'{_fmt(m["rms_orientation_error_rad"])} | {_fmt(m["force_error_rms_N"])} | '
-                      f'{_fmt(m["peak_force_N"])} | {_fmt(m["first_contact_time_s"])} | '
-                      f'{_fmt(m["peak_impact_force_N"])} | {m["dropped_messages"]} | {_fmt(m["real_time_factor"])} |')
-    header += ['', 'Known differences from the thesis: first contact at ≈ 0.4 s rather than ≈ 2 s (the approach '
-               'speed w K_fp F_d / K_fd depends on the mobility w, i.e. on the COM directions and IK branch the '
-               'thesis does not state); the pure-position scenarios use the spring–damper wall (the repulsive '
-               'field reaches 50 mm in front of the wall, so a 4 mm offset cannot lose contact with it).', '']
+    header += _system_figure(runs_dir / 'circle_step', img)
+    modes = {row[2]['mode'] for row in rows}
+    header += _summary_table(rows, modes)
     index = out_dir / 'index.md'
     index.write_text('\n'.join(header) + '\n' + '\n'.join(sections))
     return index

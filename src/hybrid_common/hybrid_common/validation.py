@@ -5,7 +5,8 @@ Inputs are what a message holds, as plain Python/numpy values: ``float64[]`` fie
 arrays, joint names as a sequence of strings, stamps as integer nanoseconds (``sec * 1e9 + nanosec``,
 see :func:`stamp_ns`), frame ids as strings. A check either returns the cleaned value or raises
 :class:`MessageError` whose ``reason`` is one of :data:`DROP_REASONS` (what the nodes count per
-reason and report by name, ``dropped_<reason>`` on ``/diagnostics``) and whose text says what was wrong and what was expected.
+reason and report by name, ``dropped_<reason>`` on ``/diagnostics``) and whose text says what was
+wrong and what was expected.
 
 Reasons (in the stable order in which the counters are kept and reported)
 
