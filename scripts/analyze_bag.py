@@ -40,9 +40,14 @@ def main(argv: list[str] | None = None) -> int:
         print(f'error: {exc}', file=sys.stderr)
         return 1
     counters = status_summary(args.bag, [args.follower])
-    metrics = compute_metrics(ts, scenario, mode=info.get('mode', 'bag'), wall_time_s=float('nan'),
-                              dropped_messages=counters['dropped_messages'],
-                              saturated_steps=counters['saturated_steps'])
+    metrics = compute_metrics(
+        ts,
+        scenario,
+        mode=info.get('mode', 'bag'),
+        wall_time_s=float('nan'),
+        dropped_messages=counters['dropped_messages'],
+        saturated_steps=counters['saturated_steps'],
+    )
     metrics['dropped_by_reason'] = counters['dropped_by_reason']
     metrics['safety_steps'] = counters['safety_steps']
     out = args.out or args.bag.parent / 'analysis'

@@ -30,8 +30,9 @@ from hybrid_bringup.headless import HeadlessSimulation
 from hybrid_bringup.scenario import load_scenario
 
 
-def interleaved_timing(fns: dict[str, object], repeats: int, rounds: int = 30,
-                       base: str = 'pinocchio_all_terms_us') -> dict[str, object]:
+def interleaved_timing(
+    fns: dict[str, object], repeats: int, rounds: int = 30, base: str = 'pinocchio_all_terms_us'
+) -> dict[str, object]:
     """Per function: median and p99 of one call [µs], and its ratio to ``base``.
 
     The functions are timed side by side: ``rounds`` rounds, each calling every function
@@ -77,6 +78,7 @@ def cpu_name() -> str:
 
 def versions() -> dict[str, str]:
     import importlib.metadata as md
+
     out = {'python': platform.python_version()}
     for dist in ('numpy', 'pin', 'rosbags', 'ros-jazzy-rclpy'):
         try:
@@ -126,24 +128,28 @@ def bench_control(repeats: int) -> dict[str, object]:
         'pinocchio_all_terms_us': lambda: pin.computeAllTerms(model, data, q, qd),
         'control_step_us': lambda: law.compute(q, qd, leader, wrench, f_d, 'sensor'),
         'leader_observer_us': lambda: observer.motion(ql, qdl, qddl),
-        'control_step_with_leader_us': lambda: law.compute(q, qd, observer.motion(ql, qdl, qddl), wrench, f_d,
-                                                           'sensor'),
+        'control_step_with_leader_us': lambda: law.compute(
+            q, qd, observer.motion(ql, qdl, qddl), wrench, f_d, 'sensor'
+        ),
         'safe_step_us': lambda: safe.step(q, qd, leader_state, wrench, f_d),
         'reference_control_step_us': lambda: reference_law.compute(q, qd, leader, wrench, f_d, 'sensor'),
         'reference_control_step_with_leader_us': lambda: reference_law.compute(
-            q, qd, reference_observer.motion(ql, qdl, qddl), wrench, f_d, 'sensor'),
+            q, qd, reference_observer.motion(ql, qdl, qddl), wrench, f_d, 'sensor'
+        ),
         'leader_controller_us': lambda: sim.leader_controller.compute(2.5, ql, qdl),
     }
     for name in COMPARISON_CONTROLLERS:
         other = make_controller(sim.model, replace(sc.follower.control, controller=name), period=sc.control_period)
         fns[f'controller_{name}_us'] = lambda c=other: c.compute(q, qd, leader, wrench, f_d, 'sensor')
     results = interleaved_timing(fns, repeats)
-    plant = interleaved_timing({'pinocchio_all_terms_us': fns['pinocchio_all_terms_us'], 'plant_step_us': plant_step},
-                               max(200, repeats // 5))
+    plant = interleaved_timing(
+        {'pinocchio_all_terms_us': fns['pinocchio_all_terms_us'], 'plant_step_us': plant_step}, max(200, repeats // 5)
+    )
     results['plant_step_us'], results['plant_step_ratio'] = plant['plant_step_us'], plant['plant_step_ratio']
     results['plant_substeps'] = sc.plant.substeps
-    results['control_step_speedup'] = (results['reference_control_step_us']['median']
-                                       / results['control_step_us']['median'])
+    results['control_step_speedup'] = (
+        results['reference_control_step_us']['median'] / results['control_step_us']['median']
+    )
     return results
 
 
@@ -157,6 +163,7 @@ def bench_headless(duration: float) -> dict[str, float]:
 
 def bench_graph(duration: float, followers: int) -> dict[str, float]:
     from hybrid_analysis.pipeline import run_graph
+
     sc = load_scenario('circle_step').with_duration(duration)
     with tempfile.TemporaryDirectory() as tmp:
         m = run_graph(sc, Path(tmp) / 'run', mode='lockstep', plots=False, followers=followers)
@@ -178,6 +185,7 @@ def steal_seconds() -> float:
 def missed_during_stalls(rows: dict, stalls: list[list[float]], period: float) -> int:
     """Missed cycles (period > 1.5 T) whose gap overlaps a machine stall the probe saw too."""
     from hybrid_common.loop_timing import MISSED_FACTOR
+
     count = 0
     for fields, data in rows.values():
         wake, gap = data[:, fields.index('wake_s')], data[:, fields.index('period_s')]
@@ -200,30 +208,52 @@ def bench_realtime(seconds: float, followers: int, rt_priority: int) -> dict[str
     from hybrid_analysis.bag_analysis import BagAnalysisError, loop_timing_rows
     from hybrid_analysis.pipeline import run_graph
     from hybrid_bringup.graph_runner import GraphRunError
+
     sc = load_scenario(REALTIME_SCENARIO).with_duration(seconds)
     steal0 = steal_seconds()
     with tempfile.TemporaryDirectory() as tmp:
         probe_file = Path(tmp) / 'probe.json'
         # Above the nodes' priority: the probe must only stall when the machine does, not queue behind them.
         probe_priority = str(min(99, rt_priority + 10))
-        probe = subprocess.Popen([sys.executable, str(Path(__file__).with_name('stall_probe.py')),
-                                  str(seconds + 120.0), str(probe_file), '--rt-priority', probe_priority])
+        probe = subprocess.Popen(
+            [
+                sys.executable,
+                str(Path(__file__).with_name('stall_probe.py')),
+                str(seconds + 120.0),
+                str(probe_file),
+                '--rt-priority',
+                probe_priority,
+            ]
+        )
         try:
-            m = run_graph(sc, Path(tmp) / 'run', mode='realtime', plots=False, followers=followers,
-                          rt_priority=rt_priority)
+            m = run_graph(
+                sc, Path(tmp) / 'run', mode='realtime', plots=False, followers=followers, rt_priority=rt_priority
+            )
             rows = loop_timing_rows(Path(tmp) / 'run' / 'bag')
         except (GraphRunError, BagAnalysisError) as exc:
-            return {'followers': followers, 'rt_priority': rt_priority, 'failed': str(exc).splitlines()[0],
-                    'missed_cycles': -1, 'cycles': 0}
+            return {
+                'followers': followers,
+                'rt_priority': rt_priority,
+                'failed': str(exc).splitlines()[0],
+                'missed_cycles': -1,
+                'cycles': 0,
+            }
         finally:
             probe.send_signal(signal.SIGINT)
             probe.wait(timeout=10)
         stalls = json.loads(probe_file.read_text())['stalls'] if probe_file.exists() else []
     rt = m['realtime']
-    return {'followers': followers, 'rt_priority': rt_priority, 'seconds': seconds,
-            'steal_ms': (steal_seconds() - steal0) * 1e3, 'force_error_rms_N': m['force_error_rms_N'],
-            'machine_stalls': len(stalls), 'machine_stall_max_ms': max((x[1] for x in stalls), default=0.0) * 1e3,
-            'missed_in_machine_stalls': missed_during_stalls(rows, stalls, sc.control_period), **rt}
+    return {
+        'followers': followers,
+        'rt_priority': rt_priority,
+        'seconds': seconds,
+        'steal_ms': (steal_seconds() - steal0) * 1e3,
+        'force_error_rms_N': m['force_error_rms_N'],
+        'machine_stalls': len(stalls),
+        'machine_stall_max_ms': max((x[1] for x in stalls), default=0.0) * 1e3,
+        'missed_in_machine_stalls': missed_during_stalls(rows, stalls, sc.control_period),
+        **rt,
+    }
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -232,11 +262,19 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument('--json', type=Path, help='write all figures to this JSON file')
     p.add_argument('--no-graph', action='store_true', help='skip the multi-process graph measurements')
     p.add_argument('--followers', type=int, nargs='+', default=[1, 2, 4], help='follower counts for scaling')
-    p.add_argument('--realtime-seconds', type=float, default=60.0,
-                   help='length of each realtime run (default 60; --quick: 2; 0 skips realtime)')
-    p.add_argument('--rt-priority', type=int, default=50,
-                   help='SCHED_FIFO priority of the nodes in the realtime runs (default 50; 0 = normal); one more '
-                        'one-follower run at normal priority is made for comparison')
+    p.add_argument(
+        '--realtime-seconds',
+        type=float,
+        default=60.0,
+        help='length of each realtime run (default 60; --quick: 2; 0 skips realtime)',
+    )
+    p.add_argument(
+        '--rt-priority',
+        type=int,
+        default=50,
+        help='SCHED_FIFO priority of the nodes in the realtime runs (default 50; 0 = normal); one more '
+        'one-follower run at normal priority is made for comparison',
+    )
     args = p.parse_args(argv)
     if args.json:  # fail now, not after ten minutes of measuring
         try:
@@ -250,7 +288,7 @@ def main(argv: list[str] | None = None) -> int:
     out.update(bench_headless(2.0 if args.quick else 20.0))
     if not args.no_graph:
         scaling = []
-        for n in ([1] if args.quick else args.followers):
+        for n in [1] if args.quick else args.followers:
             scaling.append(bench_graph(1.0 if args.quick else 20.0, n))
         out['lockstep_rtf'] = scaling[0]['lockstep_rtf']
         out['lockstep_scaling'] = scaling
@@ -261,19 +299,24 @@ def main(argv: list[str] | None = None) -> int:
             fit = slope * ns + intercept
             out['lockstep_wall_s_per_follower'] = float(slope)
             out['lockstep_wall_s_intercept'] = float(intercept)
-            out['lockstep_wall_linear_fit_r2'] = float(1.0 - np.sum((walls - fit) ** 2)
-                                                       / max(np.sum((walls - walls.mean()) ** 2), 1e-12))
+            out['lockstep_wall_linear_fit_r2'] = float(
+                1.0 - np.sum((walls - fit) ** 2) / max(np.sum((walls - walls.mean()) ** 2), 1e-12)
+            )
         seconds = 2.0 if args.quick else args.realtime_seconds
         if seconds > 0:
             runs = [bench_realtime(seconds, n, args.rt_priority) for n in ([1] if args.quick else args.followers)]
             if args.rt_priority and not args.quick:
                 runs.append(bench_realtime(seconds, 1, 0))
             out['realtime'] = runs
-            ok = [r for r in runs if 'failed' not in r and r['rt_priority'] == args.rt_priority
-                  and r.get('latency_p50_ms') is not None]
+            ok = [
+                r
+                for r in runs
+                if 'failed' not in r and r['rt_priority'] == args.rt_priority and r.get('latency_p50_ms') is not None
+            ]
             if len(ok) > 1:
-                out['realtime_latency_p50_ms_per_follower'] = float(np.polyfit(
-                    [r['followers'] for r in ok], [r['latency_p50_ms'] for r in ok], 1)[0])
+                out['realtime_latency_p50_ms_per_follower'] = float(
+                    np.polyfit([r['followers'] for r in ok], [r['latency_p50_ms'] for r in ok], 1)[0]
+                )
     print_table(out)
     if args.json:
         args.json.write_text(json.dumps(out, indent=2) + '\n')
@@ -281,39 +324,53 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def print_table(out: dict[str, object]) -> None:
-    print(f"machine: {out['machine']}")
-    print(f"{'figure':32s} {'median':>12s} {'p99':>12s}")
+    print(f'machine: {out["machine"]}')
+    print(f'{"figure":32s} {"median":>12s} {"p99":>12s}')
     for key, value in out.items():
         if isinstance(value, dict) and 'median' in value:
-            print(f"{key:32s} {value['median']:12.2f} {value['p99']:12.2f}")
-    print(f"{'ratio to one computeAllTerms':32s} {'':>12s}")
+            print(f'{key:32s} {value["median"]:12.2f} {value["p99"]:12.2f}')
+    print(f'{"ratio to one computeAllTerms":32s} {"":>12s}')
     for key, value in out.items():
         if key.endswith('_ratio'):
             print(f'{key:32s} {value:12.2f}')
-    for key in ('control_step_speedup', 'headless_rtf', 'lockstep_rtf', 'lockstep_wall_s_per_follower',
-                'lockstep_wall_s_intercept', 'lockstep_wall_linear_fit_r2', 'realtime_latency_p50_ms_per_follower',
-                'plant_substeps'):
+    for key in (
+        'control_step_speedup',
+        'headless_rtf',
+        'lockstep_rtf',
+        'lockstep_wall_s_per_follower',
+        'lockstep_wall_s_intercept',
+        'lockstep_wall_linear_fit_r2',
+        'realtime_latency_p50_ms_per_follower',
+        'plant_substeps',
+    ):
         if key in out:
             print(f'{key:32s} {out[key]:12.2f}')
     for s in out.get('lockstep_scaling', []):
-        print(f"lockstep followers={s['followers']}: rtf {s['lockstep_rtf']:.2f} (wall {s['lockstep_wall_s']:.2f} s)")
+        print(f'lockstep followers={s["followers"]}: rtf {s["lockstep_rtf"]:.2f} (wall {s["lockstep_wall_s"]:.2f} s)')
     for r in out.get('realtime', []):
-        head = f"realtime followers={r['followers']} rt_priority={r['rt_priority']}"
+        head = f'realtime followers={r["followers"]} rt_priority={r["rt_priority"]}'
         if 'failed' in r:
-            print(f"{head}: FAILED - {r['failed']}")
+            print(f'{head}: FAILED - {r["failed"]}')
             continue
-        print(f"{head}: jitter p50/p99/max {fmt(r.get('jitter_p50_ms'))}/{fmt(r.get('jitter_p99_ms'))}/"
-              f"{fmt(r.get('jitter_max_ms'))} ms, latency p50/p99/max {fmt(r.get('latency_p50_ms'))}/"
-              f"{fmt(r.get('latency_p99_ms'))}/{fmt(r.get('latency_max_ms'))} ms, missed {r['missed_cycles']}, "
-              f"late commands {r.get('late_commands', '-')} of {r['cycles']} plant cycles; machine stalls "
-              f"{r.get('machine_stalls', '-')} (max {fmt(r.get('machine_stall_max_ms'))} ms) holding "
-              f"{r.get('missed_in_machine_stalls', '-')} of the missed cycles, steal {fmt(r.get('steal_ms'))} ms")
+        print(
+            f'{head}: jitter p50/p99/max {fmt(r.get("jitter_p50_ms"))}/{fmt(r.get("jitter_p99_ms"))}/'
+            f'{fmt(r.get("jitter_max_ms"))} ms, latency p50/p99/max {fmt(r.get("latency_p50_ms"))}/'
+            f'{fmt(r.get("latency_p99_ms"))}/{fmt(r.get("latency_max_ms"))} ms, missed {r["missed_cycles"]}, '
+            f'late commands {r.get("late_commands", "-")} of {r["cycles"]} plant cycles; machine stalls '
+            f'{r.get("machine_stalls", "-")} (max {fmt(r.get("machine_stall_max_ms"))} ms) holding '
+            f'{r.get("missed_in_machine_stalls", "-")} of the missed cycles, steal {fmt(r.get("steal_ms"))} ms'
+        )
         for name, node in r.get('nodes', {}).items():
-            extra = (f"latency p50/p99 {fmt(node['latency_p50_ms'])}/{fmt(node['latency_p99_ms'])} ms, late "
-                     f"{node['late_commands']}" if node.get('latency_p50_ms') is not None else
-                     f"compute p50/p99 {fmt(node.get('compute_p50_ms'))}/{fmt(node.get('compute_p99_ms'))} ms")
-            print(f"    {name:24s} jitter p50/p99/max {fmt(node['jitter_p50_ms'])}/{fmt(node['jitter_p99_ms'])}/"
-                  f"{fmt(node['jitter_max_ms'])} ms, missed {node['missed_cycles']}, {extra}")
+            extra = (
+                f'latency p50/p99 {fmt(node["latency_p50_ms"])}/{fmt(node["latency_p99_ms"])} ms, late '
+                f'{node["late_commands"]}'
+                if node.get('latency_p50_ms') is not None
+                else f'compute p50/p99 {fmt(node.get("compute_p50_ms"))}/{fmt(node.get("compute_p99_ms"))} ms'
+            )
+            print(
+                f'    {name:24s} jitter p50/p99/max {fmt(node["jitter_p50_ms"])}/{fmt(node["jitter_p99_ms"])}/'
+                f'{fmt(node["jitter_max_ms"])} ms, missed {node["missed_cycles"]}, {extra}'
+            )
 
 
 def fmt(value) -> str:

@@ -82,19 +82,26 @@ def timeseries_difference(before: Path, after: Path, numeric: bool, skip: frozen
     return None if numeric or skip else 'bytes differ (same values as text: line endings or formatting)'
 
 
-def compare(before_root: Path, after_root: Path, numeric: bool = False, ignore: frozenset[str] = MACHINE_KEYS,
-            skip_columns: frozenset[str] = frozenset()) -> tuple[list[str], list[str]]:
+def compare(
+    before_root: Path,
+    after_root: Path,
+    numeric: bool = False,
+    ignore: frozenset[str] = MACHINE_KEYS,
+    skip_columns: frozenset[str] = frozenset(),
+) -> tuple[list[str], list[str]]:
     """(scenarios compared, differences as printable lines)."""
     before, after = scenario_folders(before_root), scenario_folders(after_root)
     common = sorted(set(before) & set(after))
-    problems = [f'{name}: only in {before_root if name in before else after_root}'
-                for name in sorted(set(before) ^ set(after))]
+    problems = [
+        f'{name}: only in {before_root if name in before else after_root}' for name in sorted(set(before) ^ set(after))
+    ]
     for name in common:
         mb = json.loads((before[name] / 'metrics.json').read_text())
         ma = json.loads((after[name] / 'metrics.json').read_text())
         problems += [f'{name}: metrics {d}' for d in metric_differences(mb, ma, ignore)]
-        diff = timeseries_difference(before[name] / 'timeseries.csv', after[name] / 'timeseries.csv', numeric,
-                                     skip_columns)
+        diff = timeseries_difference(
+            before[name] / 'timeseries.csv', after[name] / 'timeseries.csv', numeric, skip_columns
+        )
         if diff is not None:
             problems.append(f'{name}: timeseries.csv {diff}')
     return common, problems

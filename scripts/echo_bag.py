@@ -88,8 +88,10 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     msg = pick(args.bag, args.topic, args.step, args.last, round(args.period * 1e9))
     if msg is None:
-        print(f'error: no message on {args.topic}' + (f' stamped step {args.step}' if args.step is not None else ''),
-              file=sys.stderr)
+        print(
+            f'error: no message on {args.topic}' + (f' stamped step {args.step}' if args.step is not None else ''),
+            file=sys.stderr,
+        )
         return 1
     print(echo(msg, args.field))
     return 0

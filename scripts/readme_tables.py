@@ -43,10 +43,19 @@ def _default(path: Path, what: str) -> Path | None:
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument('--readme', type=Path, default=ROOT / 'README.md', help='the file to update (default README.md)')
-    p.add_argument('--summary', type=Path, default=None, help='summary.json of a headless --all run '
-                   '(default, when neither input is given: runs/all/summary.json if it exists)')
-    p.add_argument('--bench', type=Path, default=None, help='bench.json of make bench (default, when neither '
-                   'input is given: runs/bench.json if it exists)')
+    p.add_argument(
+        '--summary',
+        type=Path,
+        default=None,
+        help='summary.json of a headless --all run '
+        '(default, when neither input is given: runs/all/summary.json if it exists)',
+    )
+    p.add_argument(
+        '--bench',
+        type=Path,
+        default=None,
+        help='bench.json of make bench (default, when neither input is given: runs/bench.json if it exists)',
+    )
     p.add_argument('--check', action='store_true', help='change nothing; exit 1 if a table is out of date')
     args = p.parse_args(argv)
     try:

@@ -34,28 +34,55 @@ MODES = ('lockstep', 'realtime', 'headless')
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument('--scenario', default='circle_step',
-                   help=f'scenario name ({", ".join(scenario_names())}) or path of a scenario YAML file '
-                        '(default: circle_step)')
-    p.add_argument('--mode', choices=MODES, default='lockstep',
-                   help='lockstep: node graph on sim time (deterministic); realtime: node graph on the wall '
-                        'clock at 100 Hz; headless: the same loop in-process without ROS (default: lockstep)')
+    p.add_argument(
+        '--scenario',
+        default='circle_step',
+        help=f'scenario name ({", ".join(scenario_names())}) or path of a scenario YAML file (default: circle_step)',
+    )
+    p.add_argument(
+        '--mode',
+        choices=MODES,
+        default='lockstep',
+        help='lockstep: node graph on sim time (deterministic); realtime: node graph on the wall '
+        'clock at 100 Hz; headless: the same loop in-process without ROS (default: lockstep)',
+    )
     p.add_argument('--duration', type=float, default=None, help='override the scenario duration [s]')
-    p.add_argument('--out', type=Path, default=None,
-                   help='output folder (default runs/<scenario>-<timestamp>; with --all, a parent folder)')
+    p.add_argument(
+        '--out',
+        type=Path,
+        default=None,
+        help='output folder (default runs/<scenario>-<timestamp>; with --all, a parent folder)',
+    )
     p.add_argument('--all', action='store_true', help='run every scenario of config/scenarios/ and write a summary')
     p.add_argument('--no-plots', action='store_true', help='skip the PNG figures')
-    p.add_argument('--report', type=Path, default=None,
-                   help='with --all: where to write index.md (default report/ for lockstep, else inside --out)')
-    p.add_argument('--followers', type=int, default=1,
-                   help='graph modes: number of followers driven by the one leader, each with its own plant, wall, '
-                        "sensor and controller in namespaces follower_1..N (default 1: namespace 'follower')")
-    p.add_argument('--domain-id', type=int, default=None,
-                   help='ROS_DOMAIN_ID for the run (default: derived from the process id, printed at start)')
-    p.add_argument('--rt-priority', type=int, default=0, metavar='N',
-                   help='realtime mode: run every node but the recorder under SCHED_FIFO priority N (1-99), as '
-                        "'chrt -f N' would; needs CAP_SYS_NICE, else the nodes warn and run normally (default 0: "
-                        'normal scheduling)')
+    p.add_argument(
+        '--report',
+        type=Path,
+        default=None,
+        help='with --all: where to write index.md (default report/ for lockstep, else inside --out)',
+    )
+    p.add_argument(
+        '--followers',
+        type=int,
+        default=1,
+        help='graph modes: number of followers driven by the one leader, each with its own plant, wall, '
+        "sensor and controller in namespaces follower_1..N (default 1: namespace 'follower')",
+    )
+    p.add_argument(
+        '--domain-id',
+        type=int,
+        default=None,
+        help='ROS_DOMAIN_ID for the run (default: derived from the process id, printed at start)',
+    )
+    p.add_argument(
+        '--rt-priority',
+        type=int,
+        default=0,
+        metavar='N',
+        help='realtime mode: run every node but the recorder under SCHED_FIFO priority N (1-99), as '
+        "'chrt -f N' would; needs CAP_SYS_NICE, else the nodes warn and run normally (default 0: "
+        'normal scheduling)',
+    )
     args = p.parse_args(argv)
     if not 0 <= args.rt_priority <= 99:
         p.error(f'--rt-priority: expected 0..99, got {args.rt_priority}')
@@ -83,12 +110,22 @@ def check_writable(folder: Path, needed_bytes: int = 0) -> None:
     if needed_bytes:
         free = shutil.disk_usage(folder).free
         if free < needed_bytes:
-            raise SystemExit(f'error: output folder {folder} has {free / 1e6:.1f} MB free, the run needs about '
-                             f'{needed_bytes / 1e6:.1f} MB (bag and logs); free space or choose another --out')
+            raise SystemExit(
+                f'error: output folder {folder} has {free / 1e6:.1f} MB free, the run needs about '
+                f'{needed_bytes / 1e6:.1f} MB (bag and logs); free space or choose another --out'
+            )
 
 
-def run_one(name: str, mode: str, duration: float | None, out_dir: Path, plots: bool, followers: int = 1,
-            domain_id: int | None = None, rt_priority: int = 0) -> dict:
+def run_one(
+    name: str,
+    mode: str,
+    duration: float | None,
+    out_dir: Path,
+    plots: bool,
+    followers: int = 1,
+    domain_id: int | None = None,
+    rt_priority: int = 0,
+) -> dict:
     scenario = load_scenario(name)
     if duration is not None:
         scenario = scenario.with_duration(duration)
@@ -96,6 +133,7 @@ def run_one(name: str, mode: str, duration: float | None, out_dir: Path, plots: 
         check_writable(out_dir)
     else:
         from hybrid_bringup.graph_runner import estimate_bag_bytes
+
         check_writable(out_dir, estimate_bag_bytes(scenario.steps, max(followers, 1)))
     if mode != 'headless' and (out_dir / 'bag').exists():
         raise ConfigError(f'{out_dir / "bag"} exists already: choose another --out folder')
@@ -104,11 +142,13 @@ def run_one(name: str, mode: str, duration: float | None, out_dir: Path, plots: 
     from arm_sim.model import ArmModel
     from hybrid_analysis.pipeline import run_graph  # the multi-process node graph
     from hybrid_bringup.headless import initial_states
+
     initial_states(ArmModel(scenario.robot), scenario)  # an unreachable X(0) fails here, before any process starts
     if followers < 1:
         raise ConfigError(f'--followers: expected an integer >= 1, got {followers}')
-    return run_graph(scenario, out_dir, mode=mode, plots=plots, followers=followers, domain_id=domain_id,
-                     rt_priority=rt_priority)
+    return run_graph(
+        scenario, out_dir, mode=mode, plots=plots, followers=followers, domain_id=domain_id, rt_priority=rt_priority
+    )
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -124,8 +164,9 @@ def main(argv: list[str] | None = None) -> int:
         else:
             out = args.out or ROOT / 'runs' / f'{label}-{stamp}'
         try:
-            metrics = run_one(name, args.mode, args.duration, out, not args.no_plots, args.followers, args.domain_id,
-                              args.rt_priority)
+            metrics = run_one(
+                name, args.mode, args.duration, out, not args.no_plots, args.followers, args.domain_id, args.rt_priority
+            )
         except (ConfigError, UnreachablePoseError) as exc:
             print(f'error: {exc}', file=sys.stderr)
             failed.append(label)
@@ -139,8 +180,10 @@ def main(argv: list[str] | None = None) -> int:
             failed.append(label)
             continue
         results[label] = metrics
-        print(f'{label}: {args.mode} run done in {metrics["wall_time_s"]:.2f} s '
-              f'(real-time factor {metrics["real_time_factor"]:.1f}); results in {out}')
+        print(
+            f'{label}: {args.mode} run done in {metrics["wall_time_s"]:.2f} s '
+            f'(real-time factor {metrics["real_time_factor"]:.1f}); results in {out}'
+        )
         where = [f'metrics {out / "metrics.json"}']
         if (out / 'bag').exists():
             where.append(f'bag {out / "bag"}')
@@ -153,6 +196,7 @@ def main(argv: list[str] | None = None) -> int:
         (parent / 'summary.json').write_text(json.dumps(results, indent=2) + '\n')
         print(f'summary: {parent / "summary.json"}')
         from hybrid_analysis.report import write_report
+
         report_dir = args.report or (ROOT / 'report' if args.mode == 'lockstep' else parent / 'report')
         print(f'report: {write_report(parent, report_dir)}')
     if failed:

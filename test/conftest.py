@@ -36,6 +36,7 @@ def rng() -> np.random.Generator:
 def context():
     """A fresh rclpy Context per test (rclpy's own test idiom), shut down afterwards."""
     import rclpy  # here, so that the pure-math tests never load rclpy
+
     ctx = rclpy.Context()
     rclpy.init(context=ctx)
     try:

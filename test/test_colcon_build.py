@@ -33,8 +33,15 @@ pytest.importorskip('colcon_core', reason='colcon is not installed (requirements
 
 ROOT = Path(__file__).resolve().parents[1]
 SRC = ROOT / 'src'
-PACKAGES = ('hybrid_common', 'arm_sim', 'wall_sensor', 'hybrid_leader', 'hybrid_follower', 'hybrid_bringup',
-            'hybrid_analysis')
+PACKAGES = (
+    'hybrid_common',
+    'arm_sim',
+    'wall_sensor',
+    'hybrid_leader',
+    'hybrid_follower',
+    'hybrid_bringup',
+    'hybrid_analysis',
+)
 BUILD_TIMEOUT_S = 300.0
 READY_TIMEOUT_S = 30.0
 STOP_TIMEOUT_S = 10.0
@@ -52,8 +59,13 @@ print(json.dumps({'modules': modules, 'config_dir': str(config_dir()),
 
 def _clean_env(tmp_path: Path) -> dict[str, str]:
     env = {k: v for k, v in os.environ.items() if k not in FOREIGN_PATHS}
-    env.update(ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST', ROS_LOG_DIR=str(tmp_path / 'ros_log'),
-               COLCON_HOME=str(tmp_path / 'colcon_home'), PYTHONUNBUFFERED='1', PYTHONDONTWRITEBYTECODE='1')
+    env.update(
+        ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
+        ROS_LOG_DIR=str(tmp_path / 'ros_log'),
+        COLCON_HOME=str(tmp_path / 'colcon_home'),
+        PYTHONUNBUFFERED='1',
+        PYTHONDONTWRITEBYTECODE='1',
+    )
     return env
 
 
@@ -75,9 +87,20 @@ def _sourced(install: Path, *command: str) -> list[str]:
 
 def _colcon_build(tmp_path: Path, env: dict[str, str]) -> Path:
     install = tmp_path / 'install'
-    command = [sys.executable, '-c', 'import sys; from colcon_core.command import main; sys.exit(main())',
-               '--log-base', str(tmp_path / 'log'), 'build', '--base-paths', str(SRC),
-               '--build-base', str(tmp_path / 'build'), '--install-base', str(install)]
+    command = [
+        sys.executable,
+        '-c',
+        'import sys; from colcon_core.command import main; sys.exit(main())',
+        '--log-base',
+        str(tmp_path / 'log'),
+        'build',
+        '--base-paths',
+        str(SRC),
+        '--build-base',
+        str(tmp_path / 'build'),
+        '--install-base',
+        str(install),
+    ]
     before = _build_artefacts()
     result = subprocess.run(command, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=BUILD_TIMEOUT_S)
     assert result.returncode == 0, f'colcon build failed:\n{result.stdout[-4000:]}\n{result.stderr[-4000:]}'
@@ -119,8 +142,14 @@ def test_installed_workspace_runs_a_node_that_finds_its_scenario(tmp_path: Path)
     share_config = install / 'hybrid_bringup' / 'share' / 'hybrid_bringup' / 'config'
     assert (share_config / 'scenarios' / 'circle_step.yaml').is_file()
 
-    probe = subprocess.run(_sourced(install, sys.executable, '-c', PROBE, *PACKAGES), cwd=tmp_path, env=env,
-                           capture_output=True, text=True, timeout=60)
+    probe = subprocess.run(
+        _sourced(install, sys.executable, '-c', PROBE, *PACKAGES),
+        cwd=tmp_path,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert probe.returncode == 0, probe.stderr
     found = json.loads(probe.stdout.strip().splitlines()[-1])
     for name, module_file in found['modules'].items():
@@ -129,9 +158,14 @@ def test_installed_workspace_runs_a_node_that_finds_its_scenario(tmp_path: Path)
     assert 'circle_step' in found['scenarios']
 
     node = install / 'hybrid_follower' / 'lib' / 'hybrid_follower' / 'follower_node'
-    proc = subprocess.Popen(_sourced(install, str(node), '--ros-args', '-r', '__ns:=/follower',
-                                     '-p', 'scenario_file:=circle_step'),
-                            cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    proc = subprocess.Popen(
+        _sourced(install, str(node), '--ros-args', '-r', '__ns:=/follower', '-p', 'scenario_file:=circle_step'),
+        cwd=tmp_path,
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
     try:
         seen = _wait_for(proc, 'follower controller ready', READY_TIMEOUT_S)
         output = ''.join(seen)

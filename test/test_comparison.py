@@ -39,6 +39,7 @@ def test_compare_quick_writes_the_report_and_uses_its_cache(tmp_path, capsys):
 def test_a_diverging_plant_is_an_unstable_result_not_a_crash(monkeypatch):
     def boom(self, steps=None):
         raise PlantDivergedError('plant state became non-finite')
+
     monkeypatch.setattr(HeadlessSimulation, 'run', boom)
     rec = compare.simulate('circle_step', 'impedance', 1.0, 'headless', '/tmp')
     assert rec['status'] == 'unstable' and rec['metrics']['stable'] is False
@@ -55,7 +56,7 @@ def test_comparison_metrics_match_their_definitions():
     window = (t >= t[k0]) & (t <= t[k0] + 1.0)
     assert m['first_contact_overshoot_pct'] == pytest.approx((fy[window].max() - 10.0) / 10.0 * 100.0)
     assert m['stable'] and m['finite']
-    keep = (t >= 6.0)
+    keep = t >= 6.0
     assert m['normal_force_rms_error_N'] == pytest.approx(math.sqrt(np.mean((fd[keep] - fy[keep]) ** 2)))
     st = m['force_settling_time_s']
     assert st is not None and np.all(np.abs(fy[(t >= t[k0] + st) & (t < 5.0)] - 10.0) <= 0.5)
@@ -67,8 +68,9 @@ def test_margin_model_of_the_thesis_law_is_the_stability_tools_model(w, k, d):
     """Without filter and model error the comparison's normal-axis loop of hybrid_thesis is the stability
     tool's delay-free sampled force axis (one plant model, one discretisation): same spectral radius."""
     rho = compare.normal_axis_spectral_radius('hybrid_thesis', {}, w, k, d, 0.01)
-    expected = stability.spectral_radius(stability.force_axis_discrete_matrix(w, stability.THESIS_KFP,
-                                                                           stability.THESIS_KFD, k, d, 0.01))
+    expected = stability.spectral_radius(
+        stability.force_axis_discrete_matrix(w, stability.THESIS_KFP, stability.THESIS_KFD, k, d, 0.01)
+    )
     assert rho == pytest.approx(expected, rel=1e-12)
     # and it depends on what it models: a 20 Hz low-pass on the force changes the loop
     assert abs(compare.normal_axis_spectral_radius('hybrid_thesis', {}, w, k, d, 0.01, alpha=0.7) - rho) > 1e-3

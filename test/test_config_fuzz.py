@@ -16,20 +16,69 @@ from hypothesis import strategies as st
 # randomized campaign of 3000 examples per test was run once (no findings beyond those listed below).
 FUZZ = settings(max_examples=120, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
 
-nasty_strings = st.sampled_from([
-    '', 'pi', '-pi/2', 'pi*pi', '1/0', '2*', '(', '(' * 300 + '1' + ')' * 300, '-' * 3000 + '1', '+' * 3000 + '1',
-    'nan', 'inf', '-inf', '1e999', '1e308*10', '__import__("os")', 'x', '0x10', '1_000', 'True', 'None',
-    'a\x00b', '../robot.yaml', '/', '.', '~', 'rk4', 'repulsive', 'hybrid_thesis', 'circle', 'y',
-])
-scalars = st.one_of(
-    st.none(), st.booleans(), st.integers(-10**20, 10**20), st.sampled_from([10**400, -10**400]),
-    st.floats(allow_nan=True, allow_infinity=True),
-    st.text(max_size=12), nasty_strings,
+nasty_strings = st.sampled_from(
+    [
+        '',
+        'pi',
+        '-pi/2',
+        'pi*pi',
+        '1/0',
+        '2*',
+        '(',
+        '(' * 300 + '1' + ')' * 300,
+        '-' * 3000 + '1',
+        '+' * 3000 + '1',
+        'nan',
+        'inf',
+        '-inf',
+        '1e999',
+        '1e308*10',
+        '__import__("os")',
+        'x',
+        '0x10',
+        '1_000',
+        'True',
+        'None',
+        'a\x00b',
+        '../robot.yaml',
+        '/',
+        '.',
+        '~',
+        'rk4',
+        'repulsive',
+        'hybrid_thesis',
+        'circle',
+        'y',
+    ]
 )
-values = st.recursive(scalars, lambda children: st.one_of(
-    st.lists(children, max_size=8),
-    st.dictionaries(st.one_of(st.text(max_size=8), nasty_strings, st.integers(-3, 3), st.none(), st.booleans(),
-                              st.floats(allow_nan=False)), children, max_size=5)), max_leaves=20)
+scalars = st.one_of(
+    st.none(),
+    st.booleans(),
+    st.integers(-(10**20), 10**20),
+    st.sampled_from([10**400, -(10**400)]),
+    st.floats(allow_nan=True, allow_infinity=True),
+    st.text(max_size=12),
+    nasty_strings,
+)
+values = st.recursive(
+    scalars,
+    lambda children: st.one_of(
+        st.lists(children, max_size=8),
+        st.dictionaries(
+            st.one_of(
+                st.text(max_size=8),
+                nasty_strings,
+                st.integers(-3, 3),
+                st.none(),
+                st.booleans(),
+                st.floats(allow_nan=False),
+            ),
+            children,
+            max_size=5,
+        ),
+    ),
+    max_leaves=20,
+)
 
 
 def base_source():
@@ -90,8 +139,12 @@ def test_mutated_scenario_raises_config_error_or_loads(mutations):
 
 
 @FUZZ
-@given(st.dictionaries(st.one_of(st.sampled_from(sorted(BASE)), st.text(max_size=8), st.integers(), st.none()),
-                       values, max_size=12), st.booleans())
+@given(
+    st.dictionaries(
+        st.one_of(st.sampled_from(sorted(BASE)), st.text(max_size=8), st.integers(), st.none()), values, max_size=12
+    ),
+    st.booleans(),
+)
 def test_random_top_level_mapping(data, over_base):
     load_or_config_error({**BASE, **data} if over_base else data)
 
@@ -133,8 +186,13 @@ def test_random_yaml_text(tmp_path_factory, text):
 
 
 @FUZZ
-@given(st.lists(st.tuples(st.sampled_from(paths(yaml.safe_load(ROBOT_YAML.read_text())['robot'])), values),
-                min_size=1, max_size=3))
+@given(
+    st.lists(
+        st.tuples(st.sampled_from(paths(yaml.safe_load(ROBOT_YAML.read_text())['robot'])), values),
+        min_size=1,
+        max_size=3,
+    )
+)
 def test_mutated_robot_raises_config_error_or_loads(mutations):
     data = yaml.safe_load(ROBOT_YAML.read_text())['robot']
     for path, value in mutations:
@@ -154,8 +212,13 @@ def test_mutated_robot_raises_config_error_or_loads(mutations):
 @FUZZ
 @given(scalars, st.integers(0, 7))
 def test_config_helpers(value, length):
-    for fn in (lambda v: as_float(v, 'k'), lambda v: as_positive(v, 'k'), lambda v: as_int(v, 'k', 0),
-               lambda v: as_vector(v, 'k', length), lambda v: as_vector([v] * length, 'k', length, positive=True)):
+    for fn in (
+        lambda v: as_float(v, 'k'),
+        lambda v: as_positive(v, 'k'),
+        lambda v: as_int(v, 'k', 0),
+        lambda v: as_vector(v, 'k', length),
+        lambda v: as_vector([v] * length, 'k', length, positive=True),
+    ):
         try:
             out = fn(value)
         except ConfigError as exc:

@@ -74,6 +74,7 @@ def test_friction_opposes_sliding_on_the_robot():
 def test_contact_enters_the_plant_as_jacobian_transpose(arm):
     """q̈ with the wall equals ABA with τ - J^T F computed independently."""
     from arm_sim.ik import solve_ik
+
     guess = np.array([3.14, -2.74, 0.91, 3.14, 2.89, -1.57])
     q = solve_ik(arm, np.array([0.0, Y_WALL - 0.01, 1.0, 0.0, 0.0, -np.pi]), guess)
     w = wall()
@@ -104,12 +105,14 @@ def test_rk4_converges_at_fourth_order_in_free_fall(arm):
 
 def test_energy_is_conserved_without_torque_and_contact(arm):
     import pinocchio as pin
+
     q0 = np.array([0.3, -1.0, 0.8, 0.2, 0.5, -0.4])
     p = ArmPlant(arm, q0, None, None, PlantConfig(substeps=8))
     data = arm.new_data()
 
     def energy():
         return pin.computeKineticEnergy(arm.model, data, p.q, p.qd) + pin.computePotentialEnergy(arm.model, data, p.q)
+
     e0 = energy()
     for _ in range(100):
         p.step(np.zeros(6), 0.01)

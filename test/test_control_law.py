@@ -42,9 +42,14 @@ def test_position_axes_follow_linear_error_dynamics_in_contact(period):
     e0_x, e0_z, e0_psi = 0.01, -0.005, 0.02
     wall = load_scenario('const_step').wall
     y0 = wall.offset - repulsive_distance_for_force(10.0, wall.eta, wall.rho0)  # at rest where F = F_d
-    sc = variant('const_step', initial_pose=[e0_x, y0, 1.0 + e0_z, 0.0, 0.0, f'-pi + {e0_psi}'],
-                 initial_guess=[3.14, -2.74, 0.91, 3.14, 2.89, -1.57], control_period_s=period, duration_s=1.0,
-                 **{'plant.substeps': 4})
+    sc = variant(
+        'const_step',
+        initial_pose=[e0_x, y0, 1.0 + e0_z, 0.0, 0.0, f'-pi + {e0_psi}'],
+        initial_guess=[3.14, -2.74, 0.91, 3.14, 2.89, -1.57],
+        control_period_s=period,
+        duration_s=1.0,
+        **{'plant.substeps': 4},
+    )
     ts = HeadlessSimulation(sc).run()
     t = ts[:, 0]
     assert ts[:, COL['fy']].min() > 1.0  # in contact throughout
@@ -64,15 +69,20 @@ def test_position_axes_follow_linear_error_dynamics_in_contact(period):
 
 def test_force_axis_free_space_approach_speed_matches_4_45():
     """No contact: ÿ + K_fd ẏ = w K_fp F_d, so ẏ -> w K_fp F_d / K_fd with w = e_y^T W e_y."""
-    sc = variant('const_step', initial_pose=[0.0, 0.3, 1.0, 0.0, 0.0, '-pi'],
-                 initial_guess=[3.14, -2.74, 0.91, 3.14, 2.89, -1.57], duration_s=0.3)
+    sc = variant(
+        'const_step',
+        initial_pose=[0.0, 0.3, 1.0, 0.0, 0.0, '-pi'],
+        initial_guess=[3.14, -2.74, 0.91, 3.14, 2.89, -1.57],
+        duration_s=0.3,
+    )
     sim = HeadlessSimulation(sc)
     ts = sim.run()
     assert ts[:, COL['fy']].max() == 0.0
     from arm_sim.task_space import mobility_tensor, task_state
+
     data = sim.model.new_data()
-    q = ts[-1, COL['q1']:COL['q1'] + 6]
-    qd = ts[-1, COL['qd1']:COL['qd1'] + 6]
+    q = ts[-1, COL['q1'] : COL['q1'] + 6]
+    qd = ts[-1, COL['qd1'] : COL['qd1'] + 6]
     terms = sim.model.terms(data, q, qd)
     st = task_state(terms, qd)
     w = mobility_tensor(st.analytical_jacobian, terms.mass_matrix, terms.jacobian)[1, 1]
@@ -84,6 +94,7 @@ def test_pure_position_mode_ignores_the_force_measurement():
     """controller: position -> the torque does not depend on the measured wrench at all."""
     from arm_sim.model import ArmModel
     from hybrid_follower.hybrid import HybridController, LeaderMotion
+
     sc = load_scenario('position_exact')
     arm = ArmModel(sc.robot)
     ctrl = HybridController(arm, sc.follower.control)
@@ -98,6 +109,7 @@ def test_pure_position_mode_ignores_the_force_measurement():
 def test_hybrid_feeds_measured_force_forward_through_jacobian_transpose():
     from arm_sim.model import ArmModel
     from hybrid_follower.hybrid import HybridController, LeaderMotion
+
     sc = load_scenario('const_step')
     arm = ArmModel(sc.robot)
     q = np.array([3.0, -2.88, 1.43, -1.51, 0.99, -3.0])
@@ -120,6 +132,7 @@ def test_readable_law_closes_the_loop_to_task_acceleration_u(name):
     from arm_sim.task_space import task_state
     from hybrid_follower.hybrid import LeaderMotion
     from hybrid_follower.thesis_law import hybrid_law
+
     sc = load_scenario(name)
     config = replace(sc.follower.control, jacobian_damping=0.0)
     arm = ArmModel(sc.robot)

@@ -62,15 +62,20 @@ def at(ts, t, col):
 
 
 def spring_wall(k=1e4, position=0.8):
-    return {'wall.model': 'spring_damper', 'wall.spring_damper': {'stiffness': k, 'damping': 50.0},
-            'wall.position': position}
+    return {
+        'wall.model': 'spring_damper',
+        'wall.spring_damper': {'stiffness': k, 'damping': 50.0},
+        'wall.position': position,
+    }
 
 
 def scaled_model(sc, scale):
     import dataclasses
+
     robot = sc.robot
-    return ArmModel(dataclasses.replace(robot, links=tuple(dataclasses.replace(lk, mass=lk.mass * scale)
-                                                           for lk in robot.links)))
+    return ArmModel(
+        dataclasses.replace(robot, links=tuple(dataclasses.replace(lk, mass=lk.mass * scale) for lk in robot.links))
+    )
 
 
 # --- configuration and factory -------------------------------------------------------------------
@@ -87,8 +92,10 @@ def _tuning_point_from_first_principles(sc, guess):
         lo, hi = (mid, hi) if repulsive_force(mid, wall.eta, wall.rho0, wall.rho_min) > f0 else (lo, mid)
     rho = 0.5 * (lo + hi)
     h = 1e-7
-    k0 = (repulsive_force(rho - h, wall.eta, wall.rho0, wall.rho_min)
-          - repulsive_force(rho + h, wall.eta, wall.rho0, wall.rho_min)) / (2 * h)
+    k0 = (
+        repulsive_force(rho - h, wall.eta, wall.rho0, wall.rho_min)
+        - repulsive_force(rho + h, wall.eta, wall.rho0, wall.rho_min)
+    ) / (2 * h)
     pose = np.array(sc.leader.trajectory.sample(0.0)[0], dtype=float)
     pose[:3] = sc.leader.trajectory.center
     assert np.allclose(wall.normal, [0.0, 1.0, 0.0])
@@ -122,8 +129,11 @@ def test_yaml_gains_follow_the_stated_tuning_rule():
     assert rule['omega_f2'] == pytest.approx(w * sc.follower.control.gains.K_fp[1] * k0, rel=1e-6)
     # the numbers the file's comments quote are the rule's (they went stale once when the wall changed)
     text = controllers_file().read_text()
-    quoted = re.search(r'results of the rule, for reference: X_c = \[0, ([0-9.]+), 1, 0, 0, -pi\], w = ([0-9.]+) 1/kg,'
-                       r'\s*#\s*k0 = ([0-9.]+) N/m, omega_f\^2 = ([0-9.]+) s\^-2, M = ([0-9.]+) kg', text)
+    quoted = re.search(
+        r'results of the rule, for reference: X_c = \[0, ([0-9.]+), 1, 0, 0, -pi\], w = ([0-9.]+) 1/kg,'
+        r'\s*#\s*k0 = ([0-9.]+) N/m, omega_f\^2 = ([0-9.]+) s\^-2, M = ([0-9.]+) kg',
+        text,
+    )
     assert quoted, 'controllers.yaml: the "results of the rule" comment is missing or reworded'
     expected_values = (pose[1], rule['w'], rule['wall_stiffness'], rule['omega_f2'], rule['mass'])
     for value, expected in zip(map(float, quoted.groups()), expected_values, strict=True):
@@ -131,8 +141,9 @@ def test_yaml_gains_follow_the_stated_tuning_rule():
     for law in LAWS:
         params = controller_parameters(variant('circle_step', law).follower.control)
         for name, expected in rule[law].items():
-            np.testing.assert_allclose(params[name], expected, rtol=2e-5 if name == 'gain_pose' else 1e-4,
-                                       err_msg=f'{law}.{name}')
+            np.testing.assert_allclose(
+                params[name], expected, rtol=2e-5 if name == 'gain_pose' else 1e-4, err_msg=f'{law}.{name}'
+            )
     # the matched contact bandwidth, including the normal springs of parallel and impedance
     p = controller_parameters(variant('circle_step', 'parallel').follower.control)
     assert p['K_P'][1] * (1 + p['C_P'][1] * rule['wall_stiffness']) == pytest.approx(rule['omega_f2'], rel=1e-4)
@@ -171,10 +182,17 @@ def test_every_law_has_the_hybrid_interface(law):
     np.testing.assert_allclose(out.force_error[1], 2.0)
     # the same wrench given as the sensor reports it (on the sensor, flange frame) gives the same torque
     from wall_sensor.sensor import world_to_sensor
+
     rotation = arm.flange_pose(arm.new_data(), Q_CONTACT)[0]
     ctrl.reset()
-    sensor = make_controller(arm, sc).compute(Q_CONTACT, np.zeros(6), leader, world_to_sensor(f_world, rotation),
-                                              np.array([0, 10.0, 0, 0, 0, 0]), wrench_frame='sensor')
+    sensor = make_controller(arm, sc).compute(
+        Q_CONTACT,
+        np.zeros(6),
+        leader,
+        world_to_sensor(f_world, rotation),
+        np.array([0, 10.0, 0, 0, 0, 0]),
+        wrench_frame='sensor',
+    )
     np.testing.assert_allclose(sensor.torque, out.torque, atol=1e-9)
 
 
@@ -230,8 +248,9 @@ def test_parallel_force_converges_to_fd_despite_a_wall_position_error(shift):
 
 def test_parallel_without_integral_keeps_the_force_its_proportional_shift_implies():
     """C_I = 0: at rest y = y_l + C_P (F_d - F) and F = wall(y) (solved for the repulsive field)."""
-    sc = variant('const_step', 'parallel', params={'C_I': [0, 0, 0, 0, 0, 0]}, duration_s=4.0,
-                 **{'wall.position': 0.805})
+    sc = variant(
+        'const_step', 'parallel', params={'C_I': [0, 0, 0, 0, 0, 0]}, duration_s=4.0, **{'wall.position': 0.805}
+    )
     ts = run(sc)
     c_p = controller_parameters(sc.follower.control)['C_P'][1]
     y_l, w = ts[-1, COL['yl']], sc.wall
@@ -276,8 +295,9 @@ def test_impedance_families_on_a_spring_wall_are_springs_in_series(law, force_re
 
 def test_admittance_without_spring_regulates_the_force_and_stays_stiff_tangentially():
     """K_a = 0: the compliant offset integrates F_d - F until F = F_d; only the selected axis (S_f) complies."""
-    sc = variant('const_step', 'admittance', params={'K_a': [0, 0, 0, 0, 0, 0]}, duration_s=4.0,
-                 **spring_wall(1e4, 0.79))
+    sc = variant(
+        'const_step', 'admittance', params={'K_a': [0, 0, 0, 0, 0, 0]}, duration_s=4.0, **spring_wall(1e4, 0.79)
+    )
     ctrl_ts = run(sc)
     assert ctrl_ts[-1, COL['fy']] == pytest.approx(10.0, rel=1e-3)
     assert abs(ctrl_ts[-1, COL['xl']] - ctrl_ts[-1, COL['x']]) < 1e-6
@@ -315,4 +335,3 @@ def test_yoshikawa_position_and_force_converge():
     for col, lcol in (('x', 'xl'), ('z', 'zl')):
         assert abs(ts_exact[-1, COL[lcol]] - ts_exact[-1, COL[col]]) < 1e-5
     assert ts_exact[-1, COL['fy']] == pytest.approx(20.0, rel=1e-3)
-

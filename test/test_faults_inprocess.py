@@ -52,15 +52,14 @@ FOLLOWER = [f'follower_joint_{i}' for i in range(1, 7)]
 
 
 def cols(row, first):
-    return np.array(row[COL[first]:COL[first] + 6])
+    return np.array(row[COL[first] : COL[first] + 6])
 
 
 @pytest.fixture(scope='module')
 def reference():
     scenario = load_scenario(SCENARIO)
     ts = HeadlessSimulation(scenario).run(STEPS)
-    sensor = ForceTorqueSensor(ArmModel(scenario.robot), Wall(scenario.wall), scenario.sensor,
-                               scenario.control_period)
+    sensor = ForceTorqueSensor(ArmModel(scenario.robot), Wall(scenario.wall), scenario.sensor, scenario.control_period)
     wrenches = [sensor.measure(cols(r, 'q1'), cols(r, 'qd1')) for r in ts]
     return scenario, ts, wrenches
 
@@ -84,12 +83,17 @@ class Driver:
         self.typed: dict[str, dict[int, object]] = {spec.name: {} for spec in STATUS_TOPICS}
         self._subs = [
             n.create_subscription(JointState, '/follower/joint_command', self._on_command, COMMAND_QOS),
-            n.create_subscription(DIAGNOSTICS.msg_type, DIAGNOSTICS.name, self._on_diagnostics, DIAGNOSTICS.profile)]
+            n.create_subscription(DIAGNOSTICS.msg_type, DIAGNOSTICS.name, self._on_diagnostics, DIAGNOSTICS.profile),
+        ]
         for spec in STATUS_TOPICS:
-            self._subs.append(n.create_subscription(
-                spec.msg_type, spec.in_namespace('follower'),
-                lambda m, name=spec.name: self.typed[name].__setitem__(step_index(m.header.stamp, 0.01), m),
-                spec.profile))
+            self._subs.append(
+                n.create_subscription(
+                    spec.msg_type,
+                    spec.in_namespace('follower'),
+                    lambda m, name=spec.name: self.typed[name].__setitem__(step_index(m.header.stamp, 0.01), m),
+                    spec.profile,
+                )
+            )
         self.executor = SingleThreadedExecutor(context=ctx)
         for node in (*nodes, self.node):
             self.executor.add_node(node)
@@ -135,9 +139,14 @@ class Driver:
     # --- messages ---------------------------------------------------------------------------
     def leader(self, k, names=LEADER, position=None, velocity=None, stamp_ns=None):
         r = self.ts[k]
-        self.pub['leader'].publish(joint_state(stamp_from_ns(k * PERIOD_NS if stamp_ns is None else stamp_ns), names,
-                                               cols(r, 'ql1') if position is None else position,
-                                               cols(r, 'qdl1') if velocity is None else velocity))
+        self.pub['leader'].publish(
+            joint_state(
+                stamp_from_ns(k * PERIOD_NS if stamp_ns is None else stamp_ns),
+                names,
+                cols(r, 'ql1') if position is None else position,
+                cols(r, 'qdl1') if velocity is None else velocity,
+            )
+        )
 
     def leader_full(self, k, points=1, names=LEADER):
         r = self.ts[k]
@@ -153,9 +162,14 @@ class Driver:
 
     def follower(self, k, names=FOLLOWER, position=None, velocity=None, stamp_ns=None):
         r = self.ts[k]
-        self.pub['follower'].publish(joint_state(stamp_from_ns(k * PERIOD_NS if stamp_ns is None else stamp_ns),
-                                                 names, cols(r, 'q1') if position is None else position,
-                                                 cols(r, 'qd1') if velocity is None else velocity))
+        self.pub['follower'].publish(
+            joint_state(
+                stamp_from_ns(k * PERIOD_NS if stamp_ns is None else stamp_ns),
+                names,
+                cols(r, 'q1') if position is None else position,
+                cols(r, 'qd1') if velocity is None else velocity,
+            )
+        )
 
     def wrench(self, k, frame=FRAME, values=None):
         msg = WrenchStamped()
@@ -198,6 +212,7 @@ def status_value(report, key):
 
 # --- bad messages (validation rows) ----------------------------------------------------------
 
+
 def test_bad_messages_are_dropped_counted_per_reason_and_healthy_steps_match_headless(context, reference):
     node = follower_node(context)
     d = Driver(context, [node], reference)
@@ -232,8 +247,7 @@ def test_bad_messages_are_dropped_counted_per_reason_and_healthy_steps_match_hea
         d.leader(1)
         d.leader_full(1)
         d.wrench(1)
-        d.follower(1, names=[FOLLOWER[i] for i in order], position=cols(r, 'q1')[order],
-                   velocity=cols(r, 'qd1')[order])
+        d.follower(1, names=[FOLLOWER[i] for i in order], position=cols(r, 'q1')[order], velocity=cols(r, 'qd1')[order])
         assert d.spin(lambda: 1 in d.commands)
         np.testing.assert_array_equal(d.commands[1], d.expected_tau(1))  # bit-identical after reordering
         last = d.status_for(1)
@@ -247,6 +261,7 @@ def test_bad_messages_are_dropped_counted_per_reason_and_healthy_steps_match_hea
 
 
 # --- watchdogs, lockstep (stamp rule) ---------------------------------------------------------
+
 
 def test_lockstep_leader_stale_by_stamps_holds_then_recovers(context, reference):
     node = follower_node(context)
@@ -306,10 +321,14 @@ def test_lockstep_wrench_stale_by_stamps_force_axes_fall_back(context, reference
 
 # --- watchdogs, realtime (wall clock) ---------------------------------------------------------
 
+
 def test_realtime_leader_stale_and_own_state_stale(context, reference):
     # 8 periods (80 ms) rather than the default 3: a loaded CI machine must not make a healthy step stale
-    node = follower_node(context, Parameter('clock_mode', value='realtime'),
-                         *(Parameter(f'{x}_stale_periods', value=8) for x in ('leader', 'wrench', 'state')))
+    node = follower_node(
+        context,
+        Parameter('clock_mode', value='realtime'),
+        *(Parameter(f'{x}_stale_periods', value=8) for x in ('leader', 'wrench', 'state')),
+    )
     d = Driver(context, [node], reference)
     try:
         d.wait_matched()
@@ -351,8 +370,10 @@ def test_realtime_leader_stale_and_own_state_stale(context, reference):
 
 # --- guards through the node ------------------------------------------------------------------
 
+
 def test_euler_singular_leader_gives_a_hold_command_not_a_stall(context, reference):
     from arm_sim.ik import solve_ik
+
     scenario, ts, _ = reference
     node = follower_node(context)
     d = Driver(context, [node], reference)
@@ -378,8 +399,9 @@ def test_max_contact_force_runtime_parameter(context):
     try:
         assert node.set_parameters([Parameter('max_contact_force', value=40)])[0].successful  # integer accepted
         assert node.safe.params.max_contact_force == 40.0
-        bad = node.set_parameters_atomically([Parameter('max_contact_force', value=-5.0),
-                                              Parameter('K_pp', value=[1.0] * 6)])
+        bad = node.set_parameters_atomically(
+            [Parameter('max_contact_force', value=-5.0), Parameter('K_pp', value=[1.0] * 6)]
+        )
         assert not bad.successful and 'max_contact_force' in bad.reason
         assert node.safe.params.max_contact_force == 40.0 and node.get_parameter('K_pp').value[0] == 400.0
         ro = node.set_parameters([Parameter('leader_stale_periods', value=5)])[0]
@@ -393,41 +415,56 @@ def test_max_contact_force_runtime_parameter(context):
 SCEN = Parameter('scenario_file', value=SCENARIO)
 
 
-@pytest.mark.parametrize('factory, overrides, key', [
-    (FollowerNode, [SCEN, Parameter('K_pq', value=[1.0] * 6)], "'K_pq': unknown"),
-    (FollowerNode, [SCEN, Parameter('leader_stale_periods', value=0)], "'leader_stale_periods': expected"),
-    (FollowerNode, [SCEN, Parameter('max_contact_force', value='lots')], "'max_contact_force': expected"),
-    (FollowerNode, [SCEN, Parameter('selection_force', value=[0, 1, 0])], "'selection_force': expected 6"),
-    (FollowerNode, [SCEN, Parameter('K_fd', value=[40.0, 40.0, 0.0, 10.0, 10.0, 10.0])], "'K_fd': expected"),
-    (PlantNode, [SCEN, Parameter('arm', value='leader'), Parameter('stepz', value=3)], "'stepz': unknown"),
-    (PlantNode, [SCEN, Parameter('arm', value='leader'), Parameter('command_timeout_periods', value=-1)],
-     "'command_timeout_periods'"),
-    (WallSensorNode, [SCEN, Parameter('clock', value='lockstep')], "'clock': unknown"),
-    (WallSensorNode, [SCEN, Parameter('clock_mode', value='fast')], "'clock_mode'"),
-    (LeaderNode, [SCEN, Parameter('scenario', value=SCENARIO)], "'scenario': unknown"),
-    (LockstepClock, [Parameter('perod', value=0.01)], "'perod': unknown"),
-    (LockstepClock, [Parameter('plants', value=['leader', 'leader'])], "'plants': duplicate"),
-])
+@pytest.mark.parametrize(
+    'factory, overrides, key',
+    [
+        (FollowerNode, [SCEN, Parameter('K_pq', value=[1.0] * 6)], "'K_pq': unknown"),
+        (FollowerNode, [SCEN, Parameter('leader_stale_periods', value=0)], "'leader_stale_periods': expected"),
+        (FollowerNode, [SCEN, Parameter('max_contact_force', value='lots')], "'max_contact_force': expected"),
+        (FollowerNode, [SCEN, Parameter('selection_force', value=[0, 1, 0])], "'selection_force': expected 6"),
+        (FollowerNode, [SCEN, Parameter('K_fd', value=[40.0, 40.0, 0.0, 10.0, 10.0, 10.0])], "'K_fd': expected"),
+        (PlantNode, [SCEN, Parameter('arm', value='leader'), Parameter('stepz', value=3)], "'stepz': unknown"),
+        (
+            PlantNode,
+            [SCEN, Parameter('arm', value='leader'), Parameter('command_timeout_periods', value=-1)],
+            "'command_timeout_periods'",
+        ),
+        (WallSensorNode, [SCEN, Parameter('clock', value='lockstep')], "'clock': unknown"),
+        (WallSensorNode, [SCEN, Parameter('clock_mode', value='fast')], "'clock_mode'"),
+        (LeaderNode, [SCEN, Parameter('scenario', value=SCENARIO)], "'scenario': unknown"),
+        (LockstepClock, [Parameter('perod', value=0.01)], "'perod': unknown"),
+        (LockstepClock, [Parameter('plants', value=['leader', 'leader'])], "'plants': duplicate"),
+    ],
+)
 def test_nodes_refuse_bad_or_unknown_parameters(context, factory, overrides, key):
     with pytest.raises(ParameterError, match=key):
         factory(context=context, parameter_overrides=overrides)
 
 
-@pytest.mark.parametrize('factory, overrides', [
-    (FollowerNode, [SCEN, Parameter('world_frame', value=3)]),
-    (LockstepClock, [Parameter('period', value=1)]),  # an integer for a double
-    (PlantNode, [SCEN, Parameter('steps', value='many')]),
-])
+@pytest.mark.parametrize(
+    'factory, overrides',
+    [
+        (FollowerNode, [SCEN, Parameter('world_frame', value=3)]),
+        (LockstepClock, [Parameter('period', value=1)]),  # an integer for a double
+        (PlantNode, [SCEN, Parameter('steps', value='many')]),
+    ],
+)
 def test_wrong_parameter_types_name_the_key(context, factory, overrides):
     from rclpy.exceptions import ParameterException
+
     with pytest.raises(ParameterException, match=overrides[-1].name):
         factory(context=context, parameter_overrides=overrides)
 
 
-@pytest.mark.parametrize('factory, name, value', [
-    (PlantNode, 'arm', 'follower'), (WallSensorNode, 'scenario_file', 'const_step'),
-    (LeaderNode, 'clock_mode', 'realtime'), (LockstepClock, 'steps', 5),
-])
+@pytest.mark.parametrize(
+    'factory, name, value',
+    [
+        (PlantNode, 'arm', 'follower'),
+        (WallSensorNode, 'scenario_file', 'const_step'),
+        (LeaderNode, 'clock_mode', 'realtime'),
+        (LockstepClock, 'steps', 5),
+    ],
+)
 def test_other_nodes_reject_runtime_parameter_changes(context, factory, name, value):
     overrides = [] if factory is LockstepClock else [SCEN]
     kwargs = {'namespace': 'leader'} if factory in (PlantNode, LeaderNode) else {}
@@ -447,24 +484,36 @@ def test_bad_scenario_file_refuses_with_one_line_naming_the_key(tmp_path):
     import sys
 
     import yaml
+
     source = load_scenario(SCENARIO).source
     source['follower']['gains']['K_pp'] = [400, 400, 400]
     bad = tmp_path / 'bad.yaml'
     bad.write_text(yaml.safe_dump(source))
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
-    res = subprocess.run([sys.executable, '-m', 'hybrid_follower.follower_node', '--ros-args', '-p',
-                          f'scenario_file:={bad}'], capture_output=True, text=True, timeout=60, env=env)
+    res = subprocess.run(
+        [sys.executable, '-m', 'hybrid_follower.follower_node', '--ros-args', '-p', f'scenario_file:={bad}'],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        env=env,
+    )
     assert res.returncode == 1
     lines = [line for line in (res.stdout + res.stderr).splitlines() if 'refusing to start' in line]
     assert len(lines) == 1 and 'follower.gains.K_pp: expected a list of 6' in lines[0]
     bad.write_text('steps: [\n')  # an unparsable parameter file given to rcl
-    res = subprocess.run([sys.executable, '-m', 'arm_sim.clock_node', '--ros-args', '--params-file', str(bad)],
-                         capture_output=True, text=True, timeout=60, env=env)
+    res = subprocess.run(
+        [sys.executable, '-m', 'arm_sim.clock_node', '--ros-args', '--params-file', str(bad)],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        env=env,
+    )
     assert res.returncode == 1 and 'Traceback' not in res.stderr
     assert 'refusing to start: cannot parse the ROS arguments' in res.stdout + res.stderr
 
 
 # --- the other subscribers -------------------------------------------------------------------
+
 
 def test_plant_drops_bad_commands_per_reason_and_accepts_reordered_names(context, reference):
     _, ts, _ = reference
@@ -474,6 +523,7 @@ def test_plant_drops_bad_commands_per_reason_and_accepts_reordered_names(context
     cmd_pub = d.node.create_publisher(JointState, '/follower/joint_command', COMMAND_QOS)
     try:
         from rosgraph_msgs.msg import Clock
+
         assert d.spin(lambda: clock_pub.get_subscription_count() > 0 and cmd_pub.get_subscription_count() > 0, 10)
         clock_pub.publish(Clock(clock=stamp_from_ns(0)))
         assert d.spin(lambda: plant._published_k == 0)
@@ -502,8 +552,16 @@ def test_plant_drops_bad_commands_per_reason_and_accepts_reordered_names(context
 
 def test_realtime_plant_command_watchdog_applies_its_own_hold(context, reference):
     from rosgraph_msgs.msg import Clock
-    plant = PlantNode(context=context, namespace='follower', parameter_overrides=[
-        SCEN, Parameter('clock_mode', value='realtime'), Parameter('command_timeout_periods', value=5)])
+
+    plant = PlantNode(
+        context=context,
+        namespace='follower',
+        parameter_overrides=[
+            SCEN,
+            Parameter('clock_mode', value='realtime'),
+            Parameter('command_timeout_periods', value=5),
+        ],
+    )
     d = Driver(context, [plant], reference)
     clock_pub = d.node.create_publisher(Clock, '/clock', 10)
     try:
@@ -543,13 +601,25 @@ def test_realtime_plant_integrates_skipped_periods_and_publishes_its_loop_timing
     loop_timing rows report every tick, with the stall as a long period."""
     from rosgraph_msgs.msg import Clock
     from std_msgs.msg import Float64MultiArray
-    plant = PlantNode(context=context, namespace='follower', parameter_overrides=[
-        SCEN, Parameter('clock_mode', value='realtime'), Parameter('command_timeout_periods', value=0)])
+
+    plant = PlantNode(
+        context=context,
+        namespace='follower',
+        parameter_overrides=[
+            SCEN,
+            Parameter('clock_mode', value='realtime'),
+            Parameter('command_timeout_periods', value=0),
+        ],
+    )
     d = Driver(context, [plant], reference)
     clock_pub = d.node.create_publisher(Clock, '/clock', 10)
     rows = []
-    d.node.create_subscription(Float64MultiArray, '/follower/plant_loop_timing',
-                               lambda m: rows.append(np.reshape(m.data, (m.layout.dim[0].size, 5))), 10)
+    d.node.create_subscription(
+        Float64MultiArray,
+        '/follower/plant_loop_timing',
+        lambda m: rows.append(np.reshape(m.data, (m.layout.dim[0].size, 5))),
+        10,
+    )
     try:
         assert d.spin(lambda: clock_pub.get_subscription_count() > 0, 10)
         clock_pub.publish(Clock(clock=stamp_from_ns(0)))

@@ -20,16 +20,41 @@ from rosbags.typesys import Stores, get_typestore
 RUN_ALL = ROOT / 'scripts' / 'run_all.py'
 PERIOD_NS = 10_000_000
 STORE = get_typestore(Stores.ROS2_JAZZY)
-LOOP_TOPICS = ['/clock', '/leader/joint_states', '/leader/joint_state_full', '/leader/joint_command',
-               '/follower/joint_states', '/follower/joint_state_full', '/follower/wrench', '/follower/joint_command',
-               '/follower/force', '/follower/force_desired', '/follower/force_error', '/follower/pose_error',
-               '/follower/velocity_error']  # one message per step each (the typed status: one per computed step)
+LOOP_TOPICS = [
+    '/clock',
+    '/leader/joint_states',
+    '/leader/joint_state_full',
+    '/leader/joint_command',
+    '/follower/joint_states',
+    '/follower/joint_state_full',
+    '/follower/wrench',
+    '/follower/joint_command',
+    '/follower/force',
+    '/follower/force_desired',
+    '/follower/force_error',
+    '/follower/pose_error',
+    '/follower/velocity_error',
+]  # one message per step each (the typed status: one per computed step)
 
 
 def start_run(out: Path, duration: float = 20.0) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, str(RUN_ALL), '--scenario', 'circle_step', '--duration', str(duration),
-                             '--out', str(out), '--no-plots'], cwd=ROOT, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+    return subprocess.Popen(
+        [
+            sys.executable,
+            str(RUN_ALL),
+            '--scenario',
+            'circle_step',
+            '--duration',
+            str(duration),
+            '--out',
+            str(out),
+            '--no-plots',
+        ],
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
 
 
 def wait_stepping(proc: subprocess.Popen, out: Path, seconds: float = 1.0) -> dict[str, int]:
@@ -162,9 +187,23 @@ def test_signal_to_run_all_stops_cleanly(tmp_path, sig):
 def test_unusable_output_folder_fails_before_any_node_starts(tmp_path):
     blocker = tmp_path / 'file'
     blocker.write_text('not a folder')
-    res = subprocess.run([sys.executable, str(RUN_ALL), '--scenario', 'circle_step', '--duration', '1',
-                          '--out', str(blocker / 'run'), '--no-plots'], cwd=ROOT, capture_output=True, text=True,
-                         timeout=60)
+    res = subprocess.run(
+        [
+            sys.executable,
+            str(RUN_ALL),
+            '--scenario',
+            'circle_step',
+            '--duration',
+            '1',
+            '--out',
+            str(blocker / 'run'),
+            '--no-plots',
+        ],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert res.returncode != 0
     assert 'cannot be created' in res.stderr and 'Not a directory' in res.stderr
     assert 'ROS_DOMAIN_ID' not in res.stdout  # the graph never started
@@ -179,6 +218,7 @@ def load_run_all():
 
 def test_full_disk_fails_at_start_in_graph_modes(tmp_path, monkeypatch):
     import shutil
+
     run_all = load_run_all()
     usage = shutil.disk_usage(tmp_path)
     monkeypatch.setattr(run_all.shutil, 'disk_usage', lambda _p: usage._replace(free=2 * 1024 * 1024))
@@ -187,8 +227,22 @@ def test_full_disk_fails_at_start_in_graph_modes(tmp_path, monkeypatch):
             run_all.main(['--scenario', 'circle_step', '--mode', mode, '--out', str(tmp_path / mode), '--no-plots'])
         assert not (tmp_path / mode / 'logs').exists()
     # headless needs no bag: the same free space is enough
-    assert run_all.main(['--scenario', 'const_step', '--mode', 'headless', '--duration', '0.5',
-                         '--out', str(tmp_path / 'headless'), '--no-plots']) == 0
+    assert (
+        run_all.main(
+            [
+                '--scenario',
+                'const_step',
+                '--mode',
+                'headless',
+                '--duration',
+                '0.5',
+                '--out',
+                str(tmp_path / 'headless'),
+                '--no-plots',
+            ]
+        )
+        == 0
+    )
 
 
 def test_recorder_write_error_is_a_clean_failure(tmp_path):
@@ -196,6 +250,7 @@ def test_recorder_write_error_is_a_clean_failure(tmp_path):
 
     import rclpy
     from hybrid_bringup.recorder import BagRecorder, graph_topics
+
     ctx = rclpy.Context()
     rclpy.init(context=ctx)
     try:
@@ -204,6 +259,7 @@ def test_recorder_write_error_is_a_clean_failure(tmp_path):
 
         def full(*_args):
             raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+
         node._writer.write = full
         node._writer_cb(conn.topic, conn)(b'\x00\x01\x00\x00')
         assert node.failed and 'No space left on device' in node.failed

@@ -67,16 +67,28 @@ class Recorder(Node):
         self.reports: list[StatusReport] = []
         self._subs = []
         for arm in ('leader', 'follower'):
-            self._subs.append(self.create_subscription(
-                JointState, f'/{arm}/joint_states', lambda m, a=arm: self._keep(self.states[a], m), STATE_QOS))
-            self._subs.append(self.create_subscription(
-                JointState, f'/{arm}/joint_command', lambda m, a=arm: self._keep(self.commands[a], m), COMMAND_QOS))
+            self._subs.append(
+                self.create_subscription(
+                    JointState, f'/{arm}/joint_states', lambda m, a=arm: self._keep(self.states[a], m), STATE_QOS
+                )
+            )
+            self._subs.append(
+                self.create_subscription(
+                    JointState, f'/{arm}/joint_command', lambda m, a=arm: self._keep(self.commands[a], m), COMMAND_QOS
+                )
+            )
         for spec in STATUS_TOPICS:
-            self._subs.append(self.create_subscription(
-                spec.msg_type, spec.in_namespace('follower'), lambda m, n=spec.name: self._keep(self.status[n], m),
-                spec.profile))
-        self._subs.append(self.create_subscription(DIAGNOSTICS.msg_type, DIAGNOSTICS.name, self._on_diagnostics,
-                                                   DIAGNOSTICS.profile))
+            self._subs.append(
+                self.create_subscription(
+                    spec.msg_type,
+                    spec.in_namespace('follower'),
+                    lambda m, n=spec.name: self._keep(self.status[n], m),
+                    spec.profile,
+                )
+            )
+        self._subs.append(
+            self.create_subscription(DIAGNOSTICS.msg_type, DIAGNOSTICS.name, self._on_diagnostics, DIAGNOSTICS.profile)
+        )
 
     def _keep(self, store: dict[int, list], msg) -> None:
         store.setdefault(step_index(msg.header.stamp, self.period), []).append(msg)
@@ -87,25 +99,51 @@ class Recorder(Node):
             self.reports.append(StatusReport.from_values({kv.key: kv.value for kv in status.values}))
 
     def complete(self, steps: int) -> bool:
-        return bool(self.reports) and self.reports[-1].step >= steps - 1 and all(
-            all(k in d for k in range(steps))
-            for d in (*self.states.values(), *self.commands.values(), *self.status.values()))
+        return (
+            bool(self.reports)
+            and self.reports[-1].step >= steps - 1
+            and all(
+                all(k in d for k in range(steps))
+                for d in (*self.states.values(), *self.commands.values(), *self.status.values())
+            )
+        )
 
 
 def build_graph(ctx, steps: int, scenario_file: str, period: float):
     common = {'context': ctx}
     scenario_param = Parameter('scenario_file', value=scenario_file)
-    clock = LockstepClock(**common, parameter_overrides=[
-        Parameter('period', value=period), Parameter('steps', value=steps),
-        Parameter('plants', value=['leader', 'follower']), Parameter('step_timeout_s', value=20.0)])
-    leader_plant = PlantNode(**common, namespace='leader', parameter_overrides=[
-        scenario_param, Parameter('arm', value='leader'), Parameter('clock_mode', value='lockstep')])
-    follower_plant = PlantNode(**common, namespace='follower', parameter_overrides=[
-        scenario_param, Parameter('arm', value='follower'), Parameter('clock_mode', value='lockstep')])
+    clock = LockstepClock(
+        **common,
+        parameter_overrides=[
+            Parameter('period', value=period),
+            Parameter('steps', value=steps),
+            Parameter('plants', value=['leader', 'follower']),
+            Parameter('step_timeout_s', value=20.0),
+        ],
+    )
+    leader_plant = PlantNode(
+        **common,
+        namespace='leader',
+        parameter_overrides=[
+            scenario_param,
+            Parameter('arm', value='leader'),
+            Parameter('clock_mode', value='lockstep'),
+        ],
+    )
+    follower_plant = PlantNode(
+        **common,
+        namespace='follower',
+        parameter_overrides=[
+            scenario_param,
+            Parameter('arm', value='follower'),
+            Parameter('clock_mode', value='lockstep'),
+        ],
+    )
     sensor = WallSensorNode(**common, namespace='follower', parameter_overrides=[scenario_param])
     leader = LeaderNode(**common, namespace='leader', parameter_overrides=[scenario_param])
-    follower = FollowerNode(**common, parameter_overrides=[
-        scenario_param, Parameter('leader_acceleration', value='measured')])
+    follower = FollowerNode(
+        **common, parameter_overrides=[scenario_param, Parameter('leader_acceleration', value='measured')]
+    )
     recorder = Recorder(period, **common)
     return clock, [leader_plant, follower_plant, sensor, leader, follower], recorder
 
@@ -138,8 +176,10 @@ def test_lockstep_graph_matches_headless(context):
         assert clock.done, f'lockstep did not finish within {SPIN_DEADLINE_S} s (at step {clock.k})'
         assert clock.failed is None, clock.failed
         assert recorder.complete(STEPS)
-        print(f'\n{STEPS} lockstep steps ({STEPS * period:.2f} s simulated): {clock.wall_time_s:.2f} s from t_0 to '
-              f'done, {wall:.2f} s including start-up')
+        print(
+            f'\n{STEPS} lockstep steps ({STEPS * period:.2f} s simulated): {clock.wall_time_s:.2f} s from t_0 to '
+            f'done, {wall:.2f} s including start-up'
+        )
 
         # Every state published once per step, every command answered its own step exactly once.
         for arm in ('leader', 'follower'):
@@ -159,8 +199,11 @@ def test_lockstep_graph_matches_headless(context):
             'leader qd': stack(recorder.states['leader'], 'velocity', STEPS) - expected[:, QDL],
         }
         worst = {name: float(np.max(np.abs(d))) for name, d in diffs.items()}
-        print('max |graph - headless|:', {n: f'{v:.3g}' for n, v in worst.items()},
-              '(bit-identical)' if not any(worst.values()) else '')
+        print(
+            'max |graph - headless|:',
+            {n: f'{v:.3g}' for n, v in worst.items()},
+            '(bit-identical)' if not any(worst.values()) else '',
+        )
         for name, value in worst.items():
             assert value <= TOLERANCE, f'{name} differs from headless by {value:.3g} (tolerance {TOLERANCE:g})'
 
@@ -172,8 +215,12 @@ def test_lockstep_graph_matches_headless(context):
         for name, by_step in recorder.status.items():
             assert all(len(by_step[k]) == 1 and by_step[k][0].header.frame_id == 'world' for k in range(STEPS)), name
         assert recorder.status['force_desired'][STEPS - 1][0].header.stamp == step_stamp(STEPS - 1, period)
-        desired = np.array([[getattr(getattr(m.wrench, part), axis) for part in ('force', 'torque') for axis in 'xyz']
-                            for m in (recorder.status['force_desired'][k][0] for k in range(STEPS))])
+        desired = np.array(
+            [
+                [getattr(getattr(m.wrench, part), axis) for part in ('force', 'torque') for axis in 'xyz']
+                for m in (recorder.status['force_desired'][k][0] for k in range(STEPS))
+            ]
+        )
         np.testing.assert_array_equal(desired, expected[:, FD])
         last = recorder.reports[-1]
         assert last.step >= STEPS - 1 and last.mode == MODE_HYBRID and last.flags == 0
@@ -199,8 +246,7 @@ def test_follower_runtime_parameters_validated(context):
         assert not node.set_parameters([Parameter('scenario_file', value='const_step')])[0].successful  # read-only
 
         # Atomic: one valid and one invalid value -> neither is applied.
-        both = node.set_parameters_atomically([
-            Parameter('K_pd', value=[1.0] * 6), Parameter('K_fp', value=[0.0] * 6)])
+        both = node.set_parameters_atomically([Parameter('K_pd', value=[1.0] * 6), Parameter('K_fp', value=[0.0] * 6)])
         assert not both.successful and 'K_fp' in both.reason
         assert list(node.get_parameter('K_pd').value) == [40.0, 40.0, 40.0, 20.0, 20.0, 20.0]
         np.testing.assert_array_equal(node.controller.config.gains.K_pp, gains_before)
@@ -208,9 +254,13 @@ def test_follower_runtime_parameters_validated(context):
         bad = node.set_parameters([Parameter('K_pd', value='fast')])[0]
         assert not bad.successful and 'K_pd' in bad.reason
 
-        good = node.set_parameters([Parameter('selection_force', value=[0, 1, 1, 0, 0, 0]),
-                                    Parameter('K_pp', value=[500.0] * 6),
-                                    Parameter('K_fd', value=[30, 30, 30, 5, 5, 5])])  # integers accepted for gains
+        good = node.set_parameters(
+            [
+                Parameter('selection_force', value=[0, 1, 1, 0, 0, 0]),
+                Parameter('K_pp', value=[500.0] * 6),
+                Parameter('K_fd', value=[30, 30, 30, 5, 5, 5]),
+            ]
+        )  # integers accepted for gains
         assert all(r.successful for r in good), [r.reason for r in good]
         np.testing.assert_array_equal(node.controller.config.selection_force, [0, 1, 1, 0, 0, 0])
         np.testing.assert_array_equal(node.controller.config.gains.K_pp, [500.0] * 6)
@@ -253,14 +303,23 @@ def test_follower_target_wrench_override(context):
 
 def test_nodes_refuse_to_start_with_bad_parameters(context):
     with pytest.raises(ParameterError, match="'K_pp'"):
-        FollowerNode(context=context, parameter_overrides=[
-            Parameter('scenario_file', value=SCENARIO), Parameter('K_pp', value=[-1.0] * 6)])
+        FollowerNode(
+            context=context,
+            parameter_overrides=[Parameter('scenario_file', value=SCENARIO), Parameter('K_pp', value=[-1.0] * 6)],
+        )
     with pytest.raises(ParameterError, match="'leader_acceleration'"):
-        FollowerNode(context=context, parameter_overrides=[
-            Parameter('scenario_file', value=SCENARIO), Parameter('leader_acceleration', value='guessed')])
+        FollowerNode(
+            context=context,
+            parameter_overrides=[
+                Parameter('scenario_file', value=SCENARIO),
+                Parameter('leader_acceleration', value='guessed'),
+            ],
+        )
     with pytest.raises(ParameterError, match="'arm'"):
-        PlantNode(context=context, parameter_overrides=[
-            Parameter('scenario_file', value=SCENARIO), Parameter('arm', value='middle')])
+        PlantNode(
+            context=context,
+            parameter_overrides=[Parameter('scenario_file', value=SCENARIO), Parameter('arm', value='middle')],
+        )
     with pytest.raises(ParameterError, match="'scenario_file'"):
         WallSensorNode(context=context)
     with pytest.raises(ParameterError, match="'steps'"):
@@ -275,15 +334,23 @@ def test_realtime_graph_runs(context):
     """
     scenario_param = Parameter('scenario_file', value=str(REALTIME_SCENARIO))
     realtime = Parameter('clock_mode', value='realtime')
-    nodes = [PlantNode(context=context, namespace='leader', parameter_overrides=[scenario_param, realtime]),
-             PlantNode(context=context, namespace='follower', parameter_overrides=[scenario_param, realtime]),
-             WallSensorNode(context=context, namespace='follower', parameter_overrides=[scenario_param, realtime]),
-             LeaderNode(context=context, namespace='leader', parameter_overrides=[scenario_param, realtime]),
-             FollowerNode(context=context, parameter_overrides=[scenario_param, realtime]),
-             # the common start signal: t_0 once every plant and controller is matched
-             LockstepClock(context=context, parameter_overrides=[
-                 Parameter('period', value=0.01), Parameter('steps', value=1),
-                 Parameter('plants', value=['leader', 'follower']), Parameter('start_only', value=True)])]
+    nodes = [
+        PlantNode(context=context, namespace='leader', parameter_overrides=[scenario_param, realtime]),
+        PlantNode(context=context, namespace='follower', parameter_overrides=[scenario_param, realtime]),
+        WallSensorNode(context=context, namespace='follower', parameter_overrides=[scenario_param, realtime]),
+        LeaderNode(context=context, namespace='leader', parameter_overrides=[scenario_param, realtime]),
+        FollowerNode(context=context, parameter_overrides=[scenario_param, realtime]),
+        # the common start signal: t_0 once every plant and controller is matched
+        LockstepClock(
+            context=context,
+            parameter_overrides=[
+                Parameter('period', value=0.01),
+                Parameter('steps', value=1),
+                Parameter('plants', value=['leader', 'follower']),
+                Parameter('start_only', value=True),
+            ],
+        ),
+    ]
     leader_plant, follower_plant, _, leader, follower, clock = nodes
     executor = SingleThreadedExecutor(context=context)
     for node in nodes:

@@ -12,10 +12,20 @@ from hybrid_bringup.scenario import load_scenario
 from rosbags.rosbag2 import Reader
 
 DURATION = 2.0
-TOPICS_AT_CONTROL_RATE = ['/leader/joint_states', '/leader/joint_state_full', '/leader/joint_command',
-                          '/follower/joint_states', '/follower/joint_state_full', '/follower/joint_command',
-                          '/follower/wrench', '/follower/force', '/follower/force_desired', '/follower/force_error',
-                          '/follower/pose_error', '/follower/velocity_error']
+TOPICS_AT_CONTROL_RATE = [
+    '/leader/joint_states',
+    '/leader/joint_state_full',
+    '/leader/joint_command',
+    '/follower/joint_states',
+    '/follower/joint_state_full',
+    '/follower/joint_command',
+    '/follower/wrench',
+    '/follower/force',
+    '/follower/force_desired',
+    '/follower/force_error',
+    '/follower/pose_error',
+    '/follower/velocity_error',
+]
 
 
 def run(*args, timeout=240):
@@ -24,8 +34,16 @@ def run(*args, timeout=240):
 
 def test_lockstep_processes_bag_and_analysis(tmp_path):
     out = tmp_path / 'run'
-    res = run(str(ROOT / 'scripts' / 'run_all.py'), '--scenario', 'circle_step', '--duration', str(DURATION),
-              '--out', str(out), '--no-plots')
+    res = run(
+        str(ROOT / 'scripts' / 'run_all.py'),
+        '--scenario',
+        'circle_step',
+        '--duration',
+        str(DURATION),
+        '--out',
+        str(out),
+        '--no-plots',
+    )
     assert res.returncode == 0, res.stdout + res.stderr
     assert 'ROS_DOMAIN_ID=' in res.stdout
     metrics = json.loads((out / 'metrics.json').read_text())
@@ -47,16 +65,24 @@ def test_lockstep_processes_bag_and_analysis(tmp_path):
     assert np.max(np.abs(graph - headless)) <= 1e-12
 
     # the typed status by name: F_d of step 100 as the controller used it (the scenario's), the final counters
-    res = run(str(ROOT / 'scripts' / 'echo_bag.py'), str(out / 'bag'), '/follower/force_desired', '--step', '100',
-              '--field', 'wrench.force.y')
+    res = run(
+        str(ROOT / 'scripts' / 'echo_bag.py'),
+        str(out / 'bag'),
+        '/follower/force_desired',
+        '--step',
+        '100',
+        '--field',
+        'wrench.force.y',
+    )
     assert res.returncode == 0, res.stderr
     assert float(res.stdout.split()[0]) == headless[100, TIMESERIES_COLUMNS.index('fdy')]
     res = run(str(ROOT / 'scripts' / 'echo_bag.py'), str(out / 'bag'), '/diagnostics', '--last')
     assert res.returncode == 0 and "key: saturated_steps\n    value: '0'" in res.stdout, res.stdout + res.stderr
 
     # analyze_bag.py reproduces the metrics run_all printed
-    res = run(str(ROOT / 'scripts' / 'analyze_bag.py'), str(out / 'bag'), '--out', str(tmp_path / 'again'),
-              '--no-plots')
+    res = run(
+        str(ROOT / 'scripts' / 'analyze_bag.py'), str(out / 'bag'), '--out', str(tmp_path / 'again'), '--no-plots'
+    )
     assert res.returncode == 0, res.stderr
     again = json.loads((tmp_path / 'again' / 'metrics.json').read_text())
     for key, value in metrics.items():
@@ -70,9 +96,18 @@ def test_failed_node_is_named_and_exit_status_nonzero(tmp_path):
     source = load_scenario('const_step').source
     source['initial_pose'] = [0.0, 3.0, 1.0, 0.0, 1.0, 0.0]  # unreachable: the plant refuses to start
     import yaml
+
     bad.write_text(yaml.safe_dump(source))
-    res = run(str(ROOT / 'scripts' / 'run_all.py'), '--scenario', str(bad), '--duration', '1',
-              '--out', str(tmp_path / 'run'), '--no-plots')
+    res = run(
+        str(ROOT / 'scripts' / 'run_all.py'),
+        '--scenario',
+        str(bad),
+        '--duration',
+        '1',
+        '--out',
+        str(tmp_path / 'run'),
+        '--no-plots',
+    )
     assert res.returncode != 0
     assert 'follower_plant' in res.stderr or 'unreachable' in res.stderr
 
@@ -80,12 +115,21 @@ def test_failed_node_is_named_and_exit_status_nonzero(tmp_path):
 def test_comparison_law_runs_through_the_graph_bit_identically(tmp_path):
     """follower.controller: parallel through the separate-process graph equals its headless run."""
     import yaml
+
     source = load_scenario('circle_step').source
     source['follower']['controller'] = 'parallel'
     path = tmp_path / 'parallel.yaml'
     path.write_text(yaml.safe_dump(source))
-    res = run(str(ROOT / 'scripts' / 'run_all.py'), '--scenario', str(path), '--duration', '1',
-              '--out', str(tmp_path / 'run'), '--no-plots')
+    res = run(
+        str(ROOT / 'scripts' / 'run_all.py'),
+        '--scenario',
+        str(path),
+        '--duration',
+        '1',
+        '--out',
+        str(tmp_path / 'run'),
+        '--no-plots',
+    )
     assert res.returncode == 0, res.stdout + res.stderr
     graph = read_timeseries_csv(tmp_path / 'run' / 'timeseries.csv')
     headless = HeadlessSimulation(load_scenario(path).with_duration(1.0)).run()

@@ -17,8 +17,9 @@ def test_reader_counts_are_those_of_the_graph(followers):
     n = len(followers)
     expected = {'/leader/joint_states': n + 2, '/leader/joint_state_full': n + 1, '/leader/joint_command': 3}
     for ns in followers:
-        expected.update({f'/{ns}/joint_states': 3, f'/{ns}/joint_state_full': 1, f'/{ns}/wrench': 2,
-                         f'/{ns}/joint_command': 3})
+        expected.update(
+            {f'/{ns}/joint_states': 3, f'/{ns}/joint_state_full': 1, f'/{ns}/wrench': 2, f'/{ns}/joint_command': 3}
+        )
     assert expected_readers(graph_topics('leader', followers)) == expected
     assert len(graph_topics('leader', followers)['/clock'].readers) == n + 2  # every plant and the recorder
 
@@ -31,8 +32,12 @@ def test_options_select_topics_and_readers():
     assert estimated['/leader/joint_state_full'].readers == ()
     assert not any(name.endswith('_loop_timing') for name in lockstep)
     assert {n for n in realtime if n.endswith('_loop_timing')} == {
-        '/leader/plant_loop_timing', '/leader/controller_loop_timing', '/follower/plant_loop_timing',
-        '/follower/controller_loop_timing', '/follower/sensor_loop_timing'}
+        '/leader/plant_loop_timing',
+        '/leader/controller_loop_timing',
+        '/follower/plant_loop_timing',
+        '/follower/controller_loop_timing',
+        '/follower/sensor_loop_timing',
+    }
     diagnostics = graph_topics('leader', ['a', 'b'])['/diagnostics']
     assert diagnostics.publishers == ('/a/controller', '/b/controller') and diagnostics.readers == ('recorder',)
     with pytest.raises(ValueError, match='clock_mode'):
@@ -41,6 +46,7 @@ def test_options_select_topics_and_readers():
 
 def test_reader_profiles():
     from hybrid_common.qos import HISTORY_DEPTH
+
     assert graph.JOINT_STATES.reader_profile(graph.CONTROLLER, 'realtime').depth == 1  # newest only
     assert graph.JOINT_STATES.reader_profile(graph.CONTROLLER, 'lockstep').depth == HISTORY_DEPTH
     assert graph.TARGET_WRENCH.reader_profile(graph.CONTROLLER, 'realtime').depth == 10  # operator input: not the loop
@@ -50,8 +56,15 @@ def test_reader_profiles():
     assert graph.CLOCK.profile.durability == DurabilityPolicy.TRANSIENT_LOCAL
     assert graph.DIAGNOSTICS.type_name == 'diagnostic_msgs/msg/DiagnosticArray'
     with pytest.raises(ValueError, match='no sensor'):
-        graph.TopicSpec('x', graph.JOINT_STATES.msg_type, 'STATE_QOS', graph.PLANT, (graph.Reader(graph.SENSOR),),
-                        'a sensor on the leader arm', arms=graph.ARM_KINDS)
+        graph.TopicSpec(
+            'x',
+            graph.JOINT_STATES.msg_type,
+            'STATE_QOS',
+            graph.PLANT,
+            (graph.Reader(graph.SENSOR),),
+            'a sensor on the leader arm',
+            arms=graph.ARM_KINDS,
+        )
 
 
 def _endpoints(node, name, publishers):
@@ -72,26 +85,39 @@ def test_the_nodes_build_the_specified_graph(context, tmp_path, clock_mode):
     from wall_sensor.sensor_node import WallSensorNode
 
     scen, mode = Parameter('scenario_file', value='circle_step'), Parameter('clock_mode', value=clock_mode)
-    nodes = [PlantNode(context=context, namespace='leader', parameter_overrides=[scen, mode]),
-             PlantNode(context=context, namespace='follower', parameter_overrides=[scen, mode]),
-             WallSensorNode(context=context, namespace='follower', parameter_overrides=[scen, mode]),
-             LeaderNode(context=context, namespace='leader', parameter_overrides=[scen, mode]),
-             FollowerNode(context=context, parameter_overrides=[scen, mode]),
-             LockstepClock(context=context, parameter_overrides=[
-                 Parameter('recorder', value=True), Parameter('start_only', value=clock_mode == 'realtime')]),
-             BagRecorder(tmp_path / 'bag', recorded_topics(['follower'], clock_mode=clock_mode),
-                         optional_topics(['follower'], clock_mode=clock_mode), context=context)]
+    nodes = [
+        PlantNode(context=context, namespace='leader', parameter_overrides=[scen, mode]),
+        PlantNode(context=context, namespace='follower', parameter_overrides=[scen, mode]),
+        WallSensorNode(context=context, namespace='follower', parameter_overrides=[scen, mode]),
+        LeaderNode(context=context, namespace='leader', parameter_overrides=[scen, mode]),
+        FollowerNode(context=context, parameter_overrides=[scen, mode]),
+        LockstepClock(
+            context=context,
+            parameter_overrides=[
+                Parameter('recorder', value=True),
+                Parameter('start_only', value=clock_mode == 'realtime'),
+            ],
+        ),
+        BagRecorder(
+            tmp_path / 'bag',
+            recorded_topics(['follower'], clock_mode=clock_mode),
+            optional_topics(['follower'], clock_mode=clock_mode),
+            context=context,
+        ),
+    ]
     probe = nodes[0]
     topics = graph_topics('leader', ['follower'], GraphOptions(clock_mode=clock_mode))
     executor = SingleThreadedExecutor(context=context)
     for node in nodes:
         executor.add_node(node)
     try:
+
         def counts():
-            return {name: (len(_endpoints(probe, name, True)), len(_endpoints(probe, name, False)))
-                    for name in topics}
-        want = {name: (len([p for p in t.publishers if p != graph.OPERATOR]), len(t.readers))
-                for name, t in topics.items()}
+            return {name: (len(_endpoints(probe, name, True)), len(_endpoints(probe, name, False))) for name in topics}
+
+        want = {
+            name: (len([p for p in t.publishers if p != graph.OPERATOR]), len(t.readers)) for name, t in topics.items()
+        }
         deadline = time.monotonic() + 20.0
         while counts() != want and time.monotonic() < deadline:  # the recorder subscribes /clock once ready
             executor.spin_once(timeout_sec=0.05)

@@ -22,8 +22,14 @@ class Sync:
     def __init__(self, realtime=False, measured=True, **params):
         self.drops: list[str] = []
         self.now = 1_000_000_000
-        self.sync = InputSynchroniser(T, realtime, measured, SafetyParams(**params),
-                                      lambda reason, _detail: self.drops.append(reason), max_pending=5)
+        self.sync = InputSynchroniser(
+            T,
+            realtime,
+            measured,
+            SafetyParams(**params),
+            lambda reason, _detail: self.drops.append(reason),
+            max_pending=5,
+        )
 
     def step(self, k, leader=True, wrench=True, follower=True):
         s = self.sync

@@ -61,6 +61,7 @@ def test_bad_rt_priority_refuses_to_start(monkeypatch, value):
     from hybrid_common.loop_timing import RT_PRIORITY_ENV
     from hybrid_common.node_runner import tune_process
     from hybrid_common.parameters import ParameterError
+
     monkeypatch.setenv(RT_PRIORITY_ENV, value)
     with pytest.raises(ParameterError, match=RT_PRIORITY_ENV):
         tune_process(rclpy.logging.get_logger('test'))
@@ -70,6 +71,7 @@ def test_rt_priority_zero_keeps_normal_scheduling(monkeypatch):
     import rclpy.logging
     from hybrid_common.loop_timing import RT_PRIORITY_ENV
     from hybrid_common.node_runner import tune_process
+
     monkeypatch.setenv(RT_PRIORITY_ENV, '0')
     tune_process(rclpy.logging.get_logger('test'))
     assert os.sched_getscheduler(0) == os.SCHED_OTHER
@@ -81,11 +83,12 @@ def test_rt_priority_switches_every_thread_or_warns():
     the node says so."""
     import subprocess
     import sys
+
     code = (
-        "import os, threading, time\n"
-        "import rclpy.logging\n"
-        "from hybrid_common.node_runner import tune_process\n"
-        "t = threading.Thread(target=time.sleep, args=(2,), daemon=True); t.start()\n"
+        'import os, threading, time\n'
+        'import rclpy.logging\n'
+        'from hybrid_common.node_runner import tune_process\n'
+        't = threading.Thread(target=time.sleep, args=(2,), daemon=True); t.start()\n'
         "tune_process(rclpy.logging.get_logger('probe'))\n"
         "print(sorted({os.sched_getscheduler(int(x)) for x in os.listdir('/proc/self/task')}))\n"
     )

@@ -65,9 +65,12 @@ def test_analytical_jacobian_and_its_derivative_match_finite_differences(arm, rn
     for q, qd in random_states(rng):
         state = task_state(arm.terms(data, q, qd), qd)
         x0 = pose_vector(arm, data, q)
-        ja_fd = np.column_stack([
-            (pose_vector(arm, data, q + h * e, x0[3:]) - pose_vector(arm, data, q - h * e, x0[3:])) / (2 * h)
-            for e in np.eye(6)])
+        ja_fd = np.column_stack(
+            [
+                (pose_vector(arm, data, q + h * e, x0[3:]) - pose_vector(arm, data, q - h * e, x0[3:])) / (2 * h)
+                for e in np.eye(6)
+            ]
+        )
         np.testing.assert_allclose(state.analytical_jacobian, ja_fd, atol=1e-6)
         xp = pose_vector(arm, data, q + h * qd, x0[3:])
         xm = pose_vector(arm, data, q - h * qd, x0[3:])
@@ -97,8 +100,9 @@ def test_mobility_tensor_maps_flange_force_to_task_acceleration(arm, rng):
     state = task_state(terms, qd)
     w = mobility_tensor(state.analytical_jacobian, terms.mass_matrix, terms.jacobian)
     force = rng.normal(size=6)
-    dqdd = arm.forward_dynamics(data, q, qd, terms.nonlinear + terms.jacobian.T @ force) \
-        - arm.forward_dynamics(data, q, qd, terms.nonlinear)
+    dqdd = arm.forward_dynamics(data, q, qd, terms.nonlinear + terms.jacobian.T @ force) - arm.forward_dynamics(
+        data, q, qd, terms.nonlinear
+    )
     np.testing.assert_allclose(state.analytical_jacobian @ dqdd, w @ force, atol=1e-9)
 
 
@@ -145,6 +149,7 @@ class TestEuler:
         theta = np.array([0.3, 0.4, -0.2])
         np.testing.assert_allclose(b_matrix_inverse(theta) @ b_matrix(theta), np.eye(3), atol=1e-12)
         from arm_sim.euler import EulerSingularityError
+
         with pytest.raises(EulerSingularityError, match='cos'):
             b_matrix_inverse(np.array([0.0, np.pi / 2, 0.0]))
 
@@ -166,19 +171,24 @@ class TestEuler:
             euler_acceleration_entries,
             euler_trig,
         )
+
         for _ in range(50):
             theta = np.array([rng.uniform(-np.pi, np.pi), rng.uniform(-1.5, 1.5), rng.uniform(-np.pi, np.pi)])
             rates, omega_dot = rng.normal(size=3), rng.normal(size=3)
             trig = euler_trig(*theta[:2])
             cf, sf, ct, st, tt = trig
             b_inv = b_matrix_inverse(theta)
-            np.testing.assert_allclose(b_inverse_entries(cf, sf, ct, tt),
-                                       b_inv[[0, 0, 1, 1, 2, 2], [0, 1, 0, 1, 0, 1]], rtol=0, atol=1e-12)
+            np.testing.assert_allclose(
+                b_inverse_entries(cf, sf, ct, tt), b_inv[[0, 0, 1, 1, 2, 2], [0, 1, 0, 1, 0, 1]], rtol=0, atol=1e-12
+            )
             np.testing.assert_allclose(b_inverse_times(cf, sf, ct, tt, *omega_dot), b_inv @ omega_dot, atol=1e-12)
             b_dot_rates = b_matrix_dot(theta, rates) @ rates
             np.testing.assert_allclose(b_dot_times(cf, sf, ct, st, *rates), b_dot_rates, atol=1e-12)
-            np.testing.assert_allclose(euler_acceleration_entries(*trig, *rates, *omega_dot),
-                                       np.linalg.solve(b_matrix(theta), omega_dot - b_dot_rates), atol=1e-9)
+            np.testing.assert_allclose(
+                euler_acceleration_entries(*trig, *rates, *omega_dot),
+                np.linalg.solve(b_matrix(theta), omega_dot - b_dot_rates),
+                atol=1e-9,
+            )
 
     def test_wrap_angle_range(self):
         a = wrap_angle(np.array([-np.pi, np.pi, 3 * np.pi, -3 * np.pi + 1e-9, 0.0]))

@@ -47,8 +47,11 @@ def test_one_step_every_output_matches_reference_with_world_frame_wrench():
     q, qd = np.array([0.3, -1.2, 1.4, 0.2, 0.9, -0.4]), rng.normal(0, 0.5, 6)
     ql, qdl, qddl = q + 0.02, rng.normal(0, 0.5, 6), rng.normal(0, 2.0, 6)
     leader, leader_ref = LeaderObserver(model).motion(ql, qdl, qddl), ThesisLeaderObserver(model).motion(ql, qdl, qddl)
-    for a, b in zip((leader.pose, leader.velocity, leader.acceleration),
-                    (leader_ref.pose, leader_ref.velocity, leader_ref.acceleration), strict=True):
+    for a, b in zip(
+        (leader.pose, leader.velocity, leader.acceleration),
+        (leader_ref.pose, leader_ref.velocity, leader_ref.acceleration),
+        strict=True,
+    ):
         np.testing.assert_allclose(a, b, rtol=0, atol=1e-12)
     wrench, f_d = rng.normal(0, 5.0, 6), np.array([0.0, -10.0, 0.0, 0.0, 0.0, 0.0])
     out = HybridController(model, sc.follower.control).compute(q, qd, leader, wrench, f_d, wrench_frame='world')
@@ -57,8 +60,10 @@ def test_one_step_every_output_matches_reference_with_world_frame_wrench():
         np.testing.assert_allclose(getattr(out, name), getattr(ref, name), rtol=1e-11, atol=1e-11, err_msg=name)
 
 
-@pytest.mark.parametrize('controller, wrench_frame, damping', [
-    ('hybrid_thesis', 'sensor', 1e-6), ('position', 'world', 1e-6), ('hybrid_thesis', 'world', 0.0)])
+@pytest.mark.parametrize(
+    'controller, wrench_frame, damping',
+    [('hybrid_thesis', 'sensor', 1e-6), ('position', 'world', 1e-6), ('hybrid_thesis', 'world', 0.0)],
+)
 def test_one_step_every_output_matches_the_thesis_law(controller, wrench_frame, damping):
     """The sensor-frame wrench, pure position mode (F not fed forward) and the undamped J_a^-1."""
     sc = load_scenario('circle_step')

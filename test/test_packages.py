@@ -5,8 +5,15 @@ import xml.etree.ElementTree as ET
 
 from conftest import ROOT
 
-PACKAGES = ('hybrid_common', 'arm_sim', 'wall_sensor', 'hybrid_leader', 'hybrid_follower', 'hybrid_bringup',
-            'hybrid_analysis')
+PACKAGES = (
+    'hybrid_common',
+    'arm_sim',
+    'wall_sensor',
+    'hybrid_leader',
+    'hybrid_follower',
+    'hybrid_bringup',
+    'hybrid_analysis',
+)
 
 
 def imported_packages(pkg):
@@ -48,6 +55,7 @@ def test_package_graph_is_acyclic():
             visit(q, [*path, p])
         visiting.discard(p)
         done.add(p)
+
     for pkg in PACKAGES:
         visit(pkg, [])
 

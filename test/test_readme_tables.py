@@ -46,32 +46,67 @@ The end.
 BENCH = {
     'machine': {'cpu': 'test', 'cores': 2},
     'pinocchio_all_terms_us': {'median': 2.4, 'p99': 8.8},
-    'control_step_us': {'median': 22.71, 'p99': 84.0}, 'control_step_ratio': 9.354,
-    'safe_step_us': {'median': 47.4, 'p99': 155.2}, 'safe_step_ratio': 19.6,
-    'controller_parallel_us': {'median': 46.2, 'p99': 150.0}, 'controller_parallel_ratio': 18.8,
-    'controller_impedance_us': {'median': 37.1, 'p99': 120.0}, 'controller_impedance_ratio': 15.4,
-    'plant_step_us': {'median': 108.3, 'p99': 258.0}, 'plant_step_ratio': 44.2, 'plant_substeps': 2,
-    'headless_rtf': 30.14, 'lockstep_rtf': 3.67,
-    'lockstep_scaling': [{'followers': 1, 'lockstep_rtf': 3.67, 'lockstep_wall_s': 5.4},
-                         {'followers': 4, 'lockstep_rtf': 1.31, 'lockstep_wall_s': 15.2}],
-    'lockstep_wall_s_per_follower': 3.3, 'lockstep_wall_s_intercept': 1.86, 'lockstep_wall_linear_fit_r2': 0.994,
+    'control_step_us': {'median': 22.71, 'p99': 84.0},
+    'control_step_ratio': 9.354,
+    'safe_step_us': {'median': 47.4, 'p99': 155.2},
+    'safe_step_ratio': 19.6,
+    'controller_parallel_us': {'median': 46.2, 'p99': 150.0},
+    'controller_parallel_ratio': 18.8,
+    'controller_impedance_us': {'median': 37.1, 'p99': 120.0},
+    'controller_impedance_ratio': 15.4,
+    'plant_step_us': {'median': 108.3, 'p99': 258.0},
+    'plant_step_ratio': 44.2,
+    'plant_substeps': 2,
+    'headless_rtf': 30.14,
+    'lockstep_rtf': 3.67,
+    'lockstep_scaling': [
+        {'followers': 1, 'lockstep_rtf': 3.67, 'lockstep_wall_s': 5.4},
+        {'followers': 4, 'lockstep_rtf': 1.31, 'lockstep_wall_s': 15.2},
+    ],
+    'lockstep_wall_s_per_follower': 3.3,
+    'lockstep_wall_s_intercept': 1.86,
+    'lockstep_wall_linear_fit_r2': 0.994,
     'realtime': [
-        {'followers': 1, 'rt_priority': 50, 'jitter_p50_ms': 0.18, 'jitter_p99_ms': 0.834, 'jitter_max_ms': 87.2,
-         'latency_p50_ms': 1.15, 'latency_p99_ms': 2.01, 'latency_max_ms': 7.71, 'missed_cycles': 15,
-         'missed_in_machine_stalls': 15, 'late_commands': 7, 'cycles': 11985, 'machine_stalls': 26,
-         'machine_stall_max_ms': 27.3},
+        {
+            'followers': 1,
+            'rt_priority': 50,
+            'jitter_p50_ms': 0.18,
+            'jitter_p99_ms': 0.834,
+            'jitter_max_ms': 87.2,
+            'latency_p50_ms': 1.15,
+            'latency_p99_ms': 2.01,
+            'latency_max_ms': 7.71,
+            'missed_cycles': 15,
+            'missed_in_machine_stalls': 15,
+            'late_commands': 7,
+            'cycles': 11985,
+            'machine_stalls': 26,
+            'machine_stall_max_ms': 27.3,
+        },
         {'followers': 2, 'rt_priority': 50, 'failed': 'follower plant diverged'},
-        {'followers': 1, 'rt_priority': 0, 'jitter_p50_ms': 0.36, 'jitter_p99_ms': 1.9, 'jitter_max_ms': 24.0,
-         'latency_p50_ms': 1.62, 'latency_p99_ms': 3.32, 'latency_max_ms': 7.9, 'missed_cycles': 21,
-         'missed_in_machine_stalls': 21, 'late_commands': 1, 'cycles': 11994, 'machine_stalls': 17,
-         'machine_stall_max_ms': 17.0}],
+        {
+            'followers': 1,
+            'rt_priority': 0,
+            'jitter_p50_ms': 0.36,
+            'jitter_p99_ms': 1.9,
+            'jitter_max_ms': 24.0,
+            'latency_p50_ms': 1.62,
+            'latency_p99_ms': 3.32,
+            'latency_max_ms': 7.9,
+            'missed_cycles': 21,
+            'missed_in_machine_stalls': 21,
+            'late_commands': 1,
+            'cycles': 11994,
+            'machine_stalls': 17,
+            'machine_stall_max_ms': 17.0,
+        },
+    ],
 }
 
 
 def outside(text: str) -> str:
     """The text with every generated block's body removed (what must never change)."""
-    return re.sub(r'(<!-- BEGIN generated: ([\w.-]+) -->\n).*?(<!-- END generated: \2 -->)', r'\1\3', text,
-                  flags=re.S)
+    return re.sub(r'(<!-- BEGIN generated: ([\w.-]+) -->\n).*?(<!-- END generated: \2 -->)', r'\1\3', text, flags=re.S)
 
 
 @pytest.fixture(scope='module')
@@ -91,8 +126,9 @@ def regenerate(tmp_path, *args):
     readme = tmp_path / 'README.md'
     if not readme.exists():
         readme.write_text(README)
-    res = subprocess.run([sys.executable, str(SCRIPT), '--readme', str(readme), *args], capture_output=True,
-                         text=True, timeout=120)
+    res = subprocess.run(
+        [sys.executable, str(SCRIPT), '--readme', str(readme), *args], capture_output=True, text=True, timeout=120
+    )
     return res, readme
 
 
@@ -116,8 +152,10 @@ def test_tables_are_what_the_generator_computes_and_nothing_else_moves(tmp_path,
     assert rows[1].startswith(f'| const_step | {m["wall_time_s"]:.2f} | {m["rms_position_error_m"]:.1e} |')
     assert f'| {m["first_contact_time_s"]:.2f} |' in rows[1] and '| never |' in rows[3]
     assert '| **9.35** |' in blocks['bench_per_step'] and 'parallel / impedance | 46 / 37 |' in blocks['bench_per_step']
-    assert '| 1 | 0.18 / **0.83** / 87 | 1.15 / **2.01** / 7.7 | 15 (**15**) | 7 of 11985 | 26 (27 ms) |' \
+    assert (
+        '| 1 | 0.18 / **0.83** / 87 | 1.15 / **2.01** / 7.7 | 15 (**15**) | 7 of 11985 | 26 (27 ms) |'
         in blocks['bench_realtime']
+    )
     assert '| 2 | failed: follower plant diverged |' in blocks['bench_realtime']
     assert '| 1, normal priority | 0.36 / 1.90 / 24 |' in blocks['bench_realtime']
     # up to date now; a hand edit inside a table is found by --check and undone by a regeneration

@@ -6,15 +6,30 @@ import sys
 
 from conftest import ROOT
 
-METRIC_KEYS = {'scenario', 'mode', 'controller', 'duration_s', 'wall_time_s', 'real_time_factor',
-               'rms_position_error_m', 'rms_orientation_error_rad', 'max_position_error_after_5s_m',
-               'force_error_rms_N', 'peak_force_N', 'first_contact_time_s', 'peak_impact_force_N',
-               'contact_fraction_after_first_contact', 'dropped_messages', 'saturated_steps'}
+METRIC_KEYS = {
+    'scenario',
+    'mode',
+    'controller',
+    'duration_s',
+    'wall_time_s',
+    'real_time_factor',
+    'rms_position_error_m',
+    'rms_orientation_error_rad',
+    'max_position_error_after_5s_m',
+    'force_error_rms_N',
+    'peak_force_N',
+    'first_contact_time_s',
+    'peak_impact_force_N',
+    'contact_fraction_after_first_contact',
+    'dropped_messages',
+    'saturated_steps',
+}
 
 
 def run(*args):
-    return subprocess.run([sys.executable, str(ROOT / 'scripts' / 'run_all.py'), *args],
-                          capture_output=True, text=True, timeout=300)
+    return subprocess.run(
+        [sys.executable, str(ROOT / 'scripts' / 'run_all.py'), *args], capture_output=True, text=True, timeout=300
+    )
 
 
 def test_headless_run_writes_metrics_timeseries_and_plots(tmp_path):
@@ -32,8 +47,13 @@ def test_headless_run_writes_metrics_timeseries_and_plots(tmp_path):
     assert (out / 'scenario.yaml').exists()
     from hybrid_analysis.analysis import compute_metrics, read_timeseries_csv
     from hybrid_bringup.scenario import load_scenario
-    again = compute_metrics(read_timeseries_csv(out / 'timeseries.csv'), load_scenario('const_step').with_duration(6),
-                            mode='headless', wall_time_s=metrics['wall_time_s'])
+
+    again = compute_metrics(
+        read_timeseries_csv(out / 'timeseries.csv'),
+        load_scenario('const_step').with_duration(6),
+        mode='headless',
+        wall_time_s=metrics['wall_time_s'],
+    )
     for key in ('rms_position_error_m', 'force_error_rms_N', 'peak_force_N', 'first_contact_time_s'):
         assert again[key] == metrics[key]
 

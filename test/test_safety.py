@@ -29,7 +29,7 @@ STEPS = 120
 
 
 def cols(ts, first, n=6):
-    return ts[:, COL[first]:COL[first] + n]
+    return ts[:, COL[first] : COL[first] + n]
 
 
 @pytest.fixture(scope='module')
@@ -39,6 +39,7 @@ def reference():
     ts = HeadlessSimulation(scenario).run(STEPS)
     model = ArmModel(scenario.robot)
     from arm_sim.contact import Wall
+
     sensor = ForceTorqueSensor(model, Wall(scenario.wall), scenario.sensor, scenario.control_period)
     wrenches = np.array([sensor.measure(q, qd) for q, qd in zip(cols(ts, 'q1'), cols(ts, 'qd1'), strict=True)])
     return scenario, model, ts, wrenches
@@ -54,11 +55,25 @@ def make(scenario, model, params=None, config=None):
 def run_steps(safe, scenario, ts, wrenches, steps, leader=True, wrench=True):
     outs = []
     for k in range(steps):
-        lead = (ts[k, COL['ql1']:COL['ql1'] + 6], ts[k, COL['qdl1']:COL['qdl1'] + 6],
-                ts[k, COL['qddl1']:COL['qddl1'] + 6]) if (leader is True or k < leader) else None
+        lead = (
+            (
+                ts[k, COL['ql1'] : COL['ql1'] + 6],
+                ts[k, COL['qdl1'] : COL['qdl1'] + 6],
+                ts[k, COL['qddl1'] : COL['qddl1'] + 6],
+            )
+            if (leader is True or k < leader)
+            else None
+        )
         w = wrenches[k] if (wrench is True or k < wrench) else None
-        outs.append(safe.step(ts[k, COL['q1']:COL['q1'] + 6], ts[k, COL['qd1']:COL['qd1'] + 6], lead, w,
-                              scenario.follower.force_reference.wrench(k * scenario.control_period)))
+        outs.append(
+            safe.step(
+                ts[k, COL['q1'] : COL['q1'] + 6],
+                ts[k, COL['qd1'] : COL['qd1'] + 6],
+                lead,
+                w,
+                scenario.follower.force_reference.wrench(k * scenario.control_period),
+            )
+        )
     return outs
 
 
@@ -74,18 +89,31 @@ def test_status_report_keeps_every_value_the_analysis_reads_by_name():
     from hybrid_common.validation import DROP_REASONS
     from hybrid_follower.safety import FLAGS
     from hybrid_follower.status import DIAGNOSTIC_KEYS, LEVEL_ERROR, LEVEL_OK, LEVEL_WARN, StatusReport
+
     keys = set(DIAGNOSTIC_KEYS)
     assert {'step', 'mode', 'flags', 'dropped', 'saturated_steps', 'leader_age_s', 'wrench_age_s'} <= keys
     assert {f'dropped_{r}' for r in DROP_REASONS} | {f'{f}_steps' for f in FLAGS} <= keys
-    report = StatusReport(42, MODE_SAFE, FLAG['leader_stale'] | FLAG['saturated'],
-                          dict(zip(DROP_REASONS, range(9), strict=True)), dict(zip(FLAGS, range(10, 18), strict=True)),
-                          0.04, float('nan'))
+    report = StatusReport(
+        42,
+        MODE_SAFE,
+        FLAG['leader_stale'] | FLAG['saturated'],
+        dict(zip(DROP_REASONS, range(9), strict=True)),
+        dict(zip(FLAGS, range(10, 18), strict=True)),
+        0.04,
+        float('nan'),
+    )
     values = dict(report.values())
     assert list(values) == list(DIAGNOSTIC_KEYS)
     assert (values['step'], values['mode'], values['flags']) == ('42', 'safe', 'leader_stale, saturated')
     again = StatusReport.from_values(values)
     assert (again.step, again.mode, again.flags, again.dropped_by_reason, again.flag_steps, again.leader_age_s) == (
-        42, MODE_SAFE, report.flags, report.dropped_by_reason, report.flag_steps, 0.04)
+        42,
+        MODE_SAFE,
+        report.flags,
+        report.dropped_by_reason,
+        report.flag_steps,
+        0.04,
+    )
     assert again.wrench_age_s != again.wrench_age_s  # NaN: no wrench yet
     assert report.dropped == sum(range(9)) and report.saturated_steps == 17
     assert report.level == LEVEL_WARN and report.message == 'safe: leader_stale, saturated'
@@ -110,7 +138,7 @@ def test_leader_stale_before_any_leader_sample_is_joint_hold(reference):
     scenario, model, ts, wrenches = reference
     safe = make(scenario, model)
     out = run_steps(safe, scenario, ts, wrenches, 1, leader=0)[0]
-    q, qd = ts[0, COL['q1']:COL['q1'] + 6], ts[0, COL['qd1']:COL['qd1'] + 6]
+    q, qd = ts[0, COL['q1'] : COL['q1'] + 6], ts[0, COL['qd1'] : COL['qd1'] + 6]
     np.testing.assert_allclose(out.torque, joint_hold_torque(model, model.new_data(), q, qd, q))
     assert out.mode == MODE_SAFE and np.all(np.isnan(out.pose_error))
 
@@ -139,8 +167,9 @@ def test_kinematic_guard_bounds_the_damped_inverse():
     # without the guard, γ = 0 at σ_min ≈ 1e-5 gives a far larger torque
     bare = HybridController(model, replace(scenario.follower.control, jacobian_damping=0.0))
     observer = LeaderObserver(model)
-    raw = bare.compute(q_singular, np.full(6, 0.3), observer.motion(*leader), np.zeros(6), np.zeros(6),
-                       wrench_frame='sensor').torque
+    raw = bare.compute(
+        q_singular, np.full(6, 0.3), observer.motion(*leader), np.zeros(6), np.zeros(6), wrench_frame='sensor'
+    ).torque
     assert np.max(np.abs(out.torque)) < np.max(np.abs(raw))
     # default damping (1e-6 = σ_s²): flag only, command unchanged
     safe = make(scenario, model)
@@ -152,14 +181,14 @@ def test_kinematic_guard_bounds_the_damped_inverse():
 def euler_q(reference):
     _, model, ts, _ = reference
     pose = np.array([0.0, 0.7, 1.0, 0.0, np.pi / 2 - 0.005, 0.0])  # |cos θ| = 0.005 < 0.02
-    return solve_ik(model, pose, ts[0, COL['q1']:COL['q1'] + 6])
+    return solve_ik(model, pose, ts[0, COL['q1'] : COL['q1'] + 6])
 
 
 def test_euler_guard_leader_in_band_holds(reference, euler_q):
     scenario, model, ts, wrenches = reference
     safe = make(scenario, model)
     run_steps(safe, scenario, ts, wrenches, 5)
-    q, qd = ts[5, COL['q1']:COL['q1'] + 6], ts[5, COL['qd1']:COL['qd1'] + 6]
+    q, qd = ts[5, COL['q1'] : COL['q1'] + 6], ts[5, COL['qd1'] : COL['qd1'] + 6]
     out = safe.step(q, qd, (euler_q, np.zeros(6), np.zeros(6)), wrenches[5], np.zeros(6))
     assert out.flags & FLAG['euler_singularity'] and out.mode == MODE_SAFE
     assert np.all(np.isfinite(out.torque)) and np.all(np.isfinite(out.pose_error))  # task hold, not joint hold
@@ -170,7 +199,7 @@ def test_euler_guard_follower_in_band_joint_holds_back_to_safe_configuration(ref
     safe = make(scenario, model)
     run_steps(safe, scenario, ts, wrenches, 5)
     q_safe = safe.q_safe.copy()
-    lead = (ts[5, COL['ql1']:COL['ql1'] + 6], ts[5, COL['qdl1']:COL['qdl1'] + 6], np.zeros(6))
+    lead = (ts[5, COL['ql1'] : COL['ql1'] + 6], ts[5, COL['qdl1'] : COL['qdl1'] + 6], np.zeros(6))
     out = safe.step(euler_q, np.zeros(6), lead, np.zeros(6), np.zeros(6))
     assert out.flags & FLAG['euler_singularity'] and out.mode == MODE_SAFE
     np.testing.assert_allclose(out.torque, joint_hold_torque(model, model.new_data(), euler_q, np.zeros(6), q_safe))
@@ -185,8 +214,8 @@ def test_force_limit_backs_off_with_hysteresis(reference):
     scenario, model, ts, wrenches = reference
     safe = make(scenario, model, SafetyParams(max_contact_force=15.0))
     run_steps(safe, scenario, ts, wrenches, 5)
-    q, qd = ts[5, COL['q1']:COL['q1'] + 6], ts[5, COL['qd1']:COL['qd1'] + 6]
-    lead = tuple(ts[5, COL[c]:COL[c] + 6] for c in ('ql1', 'qdl1', 'qddl1'))
+    q, qd = ts[5, COL['q1'] : COL['q1'] + 6], ts[5, COL['qd1'] : COL['qd1'] + 6]
+    lead = tuple(ts[5, COL[c] : COL[c] + 6] for c in ('ql1', 'qdl1', 'qddl1'))
     rot = model.flange_pose(model.new_data(), q)[0]
     press = world_to_sensor(np.array([0.0, 20.0, 0, 0, 0, 0]), rot)  # 20 N > 15 N
     f_d = np.array([0.0, 10.0, 0, 0, 0, 0])
@@ -206,8 +235,8 @@ def test_force_limit_in_position_mode_returns_to_safe_configuration():
     model = ArmModel(scenario.robot)
     ts = HeadlessSimulation(scenario).run(40)
     safe = make(scenario, model, SafetyParams(max_contact_force=5.0))
-    q, qd = ts[10, COL['q1']:COL['q1'] + 6], ts[10, COL['qd1']:COL['qd1'] + 6]
-    lead = tuple(ts[10, COL[c]:COL[c] + 6] for c in ('ql1', 'qdl1', 'qddl1'))
+    q, qd = ts[10, COL['q1'] : COL['q1'] + 6], ts[10, COL['qd1'] : COL['qd1'] + 6]
+    lead = tuple(ts[10, COL[c] : COL[c] + 6] for c in ('ql1', 'qdl1', 'qddl1'))
     assert safe.step(q, qd, lead, np.zeros(6), np.zeros(6)).mode == MODE_POSITION
     out = safe.step(q, qd, lead, np.array([0.0, -8.0, 0, 0, 0, 0]), np.zeros(6))
     assert out.flags & FLAG['force_limit'] and out.mode == MODE_SAFE
@@ -224,6 +253,7 @@ def test_non_finite_law_output_never_reaches_the_command(reference, monkeypatch)
         out = original(*args, **kwargs)
         out.torque = np.full(6, np.nan)
         return out
+
     monkeypatch.setattr(safe.controller, 'compute', nan_law)
     out = run_steps(safe, scenario, ts, wrenches, 4)[-1]
     assert out.flags & FLAG['non_finite'] and out.mode == MODE_SAFE and np.all(np.isfinite(out.torque))
@@ -242,12 +272,23 @@ def test_saturation_is_counted(reference):
     assert safe.saturated == sum(bool(o.flags & FLAG['saturated']) for o in outs) > 0
 
 
-@pytest.mark.parametrize('name, value, ok', [
-    ('leader_stale_periods', 3, True), ('leader_stale_periods', 0, False), ('leader_stale_periods', 2.5, False),
-    ('max_contact_force', 50, True), ('max_contact_force', -1.0, False), ('max_contact_force', float('inf'), False),
-    ('force_release_ratio', 1.0, False), ('euler_guard_cos', 0.0, True), ('hold_damping', 0.0, False),
-    ('min_singular_value', 0.0, True), ('hold_stiffness', True, False), ('max_lead_periods', '10', False),
-])
+@pytest.mark.parametrize(
+    'name, value, ok',
+    [
+        ('leader_stale_periods', 3, True),
+        ('leader_stale_periods', 0, False),
+        ('leader_stale_periods', 2.5, False),
+        ('max_contact_force', 50, True),
+        ('max_contact_force', -1.0, False),
+        ('max_contact_force', float('inf'), False),
+        ('force_release_ratio', 1.0, False),
+        ('euler_guard_cos', 0.0, True),
+        ('hold_damping', 0.0, False),
+        ('min_singular_value', 0.0, True),
+        ('hold_stiffness', True, False),
+        ('max_lead_periods', '10', False),
+    ],
+)
 def test_safety_parameter_validation(name, value, ok):
     reason = check_safety_parameter(name, value)
     assert (reason is None) == ok
@@ -264,6 +305,7 @@ def test_singular_linear_solve_in_the_law_is_a_joint_hold(reference, monkeypatch
 
     def singular(*_args, **_kwargs):
         raise np.linalg.LinAlgError('Singular matrix')
+
     monkeypatch.setattr(safe.controller, 'compute', singular)
     out = run_steps(safe, scenario, ts, wrenches, 3)[-1]
     assert out.flags & FLAG['non_finite'] and out.mode == MODE_SAFE and np.all(np.isfinite(out.torque))

@@ -117,8 +117,13 @@ def test_discrete_poles_tend_to_exp_sT_as_T_goes_to_zero():
         # match each continuous pole with the nearest equivalent pole
         err = max(min(abs(se - sc) for se in s_eq) / abs(sc) for sc in s)
         errors.append(err)
-        assert max(abs(zi - np.exp(sc * period)) for zi, sc in zip(sorted(z, key=np.imag), sorted(s, key=np.imag),
-                                                                     strict=True)) < 50 * period
+        assert (
+            max(
+                abs(zi - np.exp(sc * period))
+                for zi, sc in zip(sorted(z, key=np.imag), sorted(s, key=np.imag), strict=True)
+            )
+            < 50 * period
+        )
     assert errors[-1] < 1e-3
     assert errors[0] / errors[1] > 5 and errors[1] / errors[2] > 5  # first order in T
 
@@ -150,6 +155,7 @@ def test_validation_messages():
 
 def test_mobility_along_normal_is_W_yy(arm):
     from arm_sim.task_space import mobility_tensor, task_state
+
     q = np.array([3.14159265, -2.7336, 0.8038, 3.14159265, 2.7825, -1.5708])
     terms = arm.terms(arm.new_data(), q, np.zeros(6))
     ts = task_state(terms, np.zeros(6))
@@ -215,8 +221,12 @@ def test_growth_rate_in_contact_equals_spectral_radius(delay, w_contact):
     for factor in (0.9, 1.03):
         k = factor * k_max
         rho = st.spectral_radius(st.force_axis_discrete_matrix(w_contact, KFP, KFD, k, 50.0, T, delay))
-        sc = wall_variant(k, duration=1.4, initial_pose=[0.0, 0.8 + 10.0 / k + 2e-5, 1.0, 0.0, 0.0, '-pi'],
-                          force_reference=CONSTANT_10N)
+        sc = wall_variant(
+            k,
+            duration=1.4,
+            initial_pose=[0.0, 0.8 + 10.0 / k + 2e-5, 1.0, 0.0, 0.0, '-pi'],
+            force_reference=CONSTANT_10N,
+        )
         ts = delay_sensor(HeadlessSimulation(sc), delay).run()
         err = np.abs(ts[:, COL['fy']] - 10.0)
         ratio = (err[100:140].max() / err[20:60].max()) ** (1 / 80)
@@ -237,7 +247,7 @@ def test_free_space_approach_speed(w_contact):
     k0 = int(np.argmax(fy > 0))
     assert k0 > 50
     data = sim.model.new_data()
-    q, qd = ts[:, COL['q1']:COL['q1'] + 6], ts[:, COL['qd1']:COL['qd1'] + 6]
+    q, qd = ts[:, COL['q1'] : COL['q1'] + 6], ts[:, COL['qd1'] : COL['qd1'] + 6]
     speed = np.array([(sim.model.jacobian(data, q[i]) @ qd[i])[1] for i in range(k0)])
     assert speed[-1] == pytest.approx(st.approach_speed(w_contact, KFP, KFD, 10.0), rel=0.03)
     for i in range(int(0.3 / T), k0, 10):
@@ -257,8 +267,13 @@ def test_force_settling_time_without_ringing():
     poles = st.force_axis_discrete_poles(w, KFP, KFD, k, d, T)
     assert np.all(np.abs(np.imag(poles)) < 1e-12) and np.all(np.real(poles) > 0)  # real, positive: no ringing
     predicted = st.settling_time(poles, T)
-    sc = wall_variant(k, d, duration=1.0, initial_pose=[0.0, 0.8 + 10.0 / k, 1.0, 0.0, 0.0, '-pi'],
-                      force_reference={'axis': 'y', 'terms': [{'type': 'constant', 'value': 20.0}]})
+    sc = wall_variant(
+        k,
+        d,
+        duration=1.0,
+        initial_pose=[0.0, 0.8 + 10.0 / k, 1.0, 0.0, 0.0, '-pi'],
+        force_reference={'axis': 'y', 'terms': [{'type': 'constant', 'value': 20.0}]},
+    )
     ts = HeadlessSimulation(sc).run()
     t, fy = ts[:, 0], ts[:, COL['fy']]
     outside = np.flatnonzero(np.abs(fy - 20.0) > 0.2)
@@ -300,9 +315,14 @@ def contact_growth_ratio(eta, force):
     w = st.scenario_mobility('const_step', spec, force)[0]
     k_loc, _, delta = spec.linearise(force)
     rho = st.spectral_radius(st.force_axis_discrete_matrix(w, KFP, KFD, k_loc, 0.0, T))
-    sc = wall_variant(0, model='repulsive', eta=eta, duration=1.4,
-                      initial_pose=[0.0, 0.8 + delta + 2e-5, 1.0, 0.0, 0.0, '-pi'],
-                      force_reference={'axis': 'y', 'terms': [{'type': 'constant', 'value': force}]})
+    sc = wall_variant(
+        0,
+        model='repulsive',
+        eta=eta,
+        duration=1.4,
+        initial_pose=[0.0, 0.8 + delta + 2e-5, 1.0, 0.0, 0.0, '-pi'],
+        force_reference={'axis': 'y', 'terms': [{'type': 'constant', 'value': force}]},
+    )
     err = np.abs(HeadlessSimulation(sc).run()[:, COL['fy']] - force)
     return (err[100:140].max() / err[20:60].max()) ** (1 / 80), rho
 
@@ -338,13 +358,15 @@ def test_shipped_repulsive_field_is_stable_over_the_scenarios_force_range():
     0.916 at 20 N, 0.979 at 30 N, largest stable force ≈ 33 N. With the force one step old it is stable only below
     ≈ 12 N. Started in contact at 30 N, the headless per-step ratio of |F - F_d| equals the spectral radius within
     0.005; const_ramp as shipped keeps |F - F_d| < 0.05 N over its last 5 s (F_d = 25-30 N)."""
+
     def radii(eta, forces, delay=0):
         spec = st.ContactSpec('repulsive', eta=eta)
         out = []
         for force in forces:
             w = st.scenario_mobility('const_step', spec, force)[0]
-            out.append(st.spectral_radius(st.force_axis_discrete_matrix(w, KFP, KFD, spec.linearise(force)[0], 0.0,
-                                                                        T, delay)))
+            out.append(
+                st.spectral_radius(st.force_axis_discrete_matrix(w, KFP, KFD, spec.linearise(force)[0], 0.0, T, delay))
+            )
         return np.array(out)
 
     forces = np.arange(8.0, 30.5, 1.0)
@@ -428,8 +450,9 @@ def test_slow_variation_along_the_circle():
 # ---------------------------------------------------------------------------------------------
 def _cli(*args):
     env = {**os.environ, 'MPLBACKEND': 'Agg'}
-    return subprocess.run([sys.executable, '-m', 'hybrid_analysis.stability', *args], capture_output=True, text=True,
-                          env=env, timeout=60)
+    return subprocess.run(
+        [sys.executable, '-m', 'hybrid_analysis.stability', *args], capture_output=True, text=True, env=env, timeout=60
+    )
 
 
 def test_cli_json_and_plot(tmp_path):
@@ -440,7 +463,8 @@ def test_cli_json_and_plot(tmp_path):
     data = json.loads(out.stdout)
     assert data['stable'] is True
     assert data['spectral_radius'] == pytest.approx(
-        st.spectral_radius(st.force_axis_discrete_matrix(0.17, KFP, KFD, 1e4, 50.0, T)), rel=1e-9)
+        st.spectral_radius(st.force_axis_discrete_matrix(0.17, KFP, KFD, 1e4, 50.0, T)), rel=1e-9
+    )
     assert data['k_max_by_delay']['0'] == pytest.approx(st.max_stable_stiffness(0.17, KFP, KFD, 50.0, T), rel=1e-6)
     assert data['k_max_by_delay']['1'] == pytest.approx(st.max_stable_stiffness(0.17, KFP, KFD, 50.0, T, 1), rel=1e-6)
     assert data['approach_speed'] == pytest.approx(0.17 * 10 * 10 / 40)
@@ -454,8 +478,22 @@ def test_cli_text_help_and_errors():
     assert out.returncode == 0, out.stderr
     assert 'stable                        : NO' in out.stdout and 'k_loc = 62' in out.stdout
     helptext = _cli('--help').stdout
-    for option in ('--kfp', '--kfd', '--contact', '--stiffness', '--damping', '--eta', '--rho0', '--force', '--w',
-                   '--scenario', '--period', '--delay-steps', '--plot', '--json'):
+    for option in (
+        '--kfp',
+        '--kfd',
+        '--contact',
+        '--stiffness',
+        '--damping',
+        '--eta',
+        '--rho0',
+        '--force',
+        '--w',
+        '--scenario',
+        '--period',
+        '--delay-steps',
+        '--plot',
+        '--json',
+    ):
         assert option in helptext
     bad = _cli('--stiffness', '-5', '--w', '0.17')
     assert bad.returncode == 2 and 'stiffness' in bad.stderr

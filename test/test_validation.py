@@ -34,6 +34,7 @@ def reason_of(fn, *args, **kwargs):
 
 # --- unit cases -------------------------------------------------------------------------------
 
+
 def test_vector_reasons():
     np.testing.assert_array_equal(vector([1, 2, 3], 3), [1.0, 2.0, 3.0])
     assert reason_of(vector, [], 6) == 'empty'
@@ -100,7 +101,7 @@ def test_frames_and_wrench():
 floats = st.floats(allow_nan=True, allow_infinity=True, width=64)
 any_values = st.one_of(
     st.lists(floats, max_size=9),
-    st.lists(st.one_of(floats, st.integers(-10**30, 10**30), st.text(max_size=3), st.none()), max_size=8),
+    st.lists(st.one_of(floats, st.integers(-(10**30), 10**30), st.text(max_size=3), st.none()), max_size=8),
     st.lists(st.lists(floats, max_size=3), max_size=4),
     st.just([]),
 )
@@ -145,8 +146,14 @@ def test_fuzz_joint_state_reorders_by_name_or_rejects(names, values):
 
 
 @FUZZ
-@given(st.integers(-10**12, 10**12), st.integers(-5, 10**4), st.integers(-1, 10**4), st.booleans(),
-       st.one_of(st.none(), st.integers(0, 10**4)), st.integers(1, 20))
+@given(
+    st.integers(-(10**12), 10**12),
+    st.integers(-5, 10**4),
+    st.integers(-1, 10**4),
+    st.booleans(),
+    st.one_of(st.none(), st.integers(0, 10**4)),
+    st.integers(1, 20),
+)
 def test_fuzz_step_of(ns, _unused, last, allow_equal, reference, max_lead):
     try:
         k = step_of(ns, PERIOD_NS, last=last, allow_equal=allow_equal, reference=reference, max_lead=max_lead)
@@ -161,7 +168,7 @@ def test_fuzz_step_of(ns, _unused, last, allow_equal, reference, max_lead):
 
 
 @FUZZ
-@given(st.integers(-2**31, 2**31 - 1), st.integers(0, 2**32 - 1))
+@given(st.integers(-(2**31), 2**31 - 1), st.integers(0, 2**32 - 1))
 def test_fuzz_stamp_ns(sec, nanosec):
     try:
         ns = stamp_ns(sec, nanosec)

@@ -14,8 +14,10 @@ setup(
     zip_safe=True,
     maintainer='Hybrid control team',
     maintainer_email='robotics@example.com',
-    description=('Metrics, bag analysis, plots and report of runs, the stability tool of the sampled contact loop '
-                 'and the controller comparison engine.'),
+    description=(
+        'Metrics, bag analysis, plots and report of runs, the stability tool of the sampled contact loop '
+        'and the controller comparison engine.'
+    ),
     license='Apache-2.0',
     entry_points={
         'console_scripts': [

@@ -25,8 +25,10 @@ setup(
     zip_safe=True,
     maintainer='Hybrid control team',
     maintainer_email='robotics@example.com',
-    description=('Scenario files and their loader, the headless loop, the graph runner and the recorder; '
-                 'installs config/ as share data.'),
+    description=(
+        'Scenario files and their loader, the headless loop, the graph runner and the recorder; '
+        'installs config/ as share data.'
+    ),
     license='Apache-2.0',
     entry_points={
         'console_scripts': [

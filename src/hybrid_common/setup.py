@@ -14,8 +14,10 @@ setup(
     zip_safe=True,
     maintainer='Hybrid control team',
     maintainer_email='robotics@example.com',
-    description=('What every node and tool shares: config and message validation, QoS profiles, exact stamps, '
-                 'message conversions, parameters, loop timing and the node runner.'),
+    description=(
+        'What every node and tool shares: config and message validation, QoS profiles, exact stamps, '
+        'message conversions, parameters, loop timing and the node runner.'
+    ),
     license='Apache-2.0',
     entry_points={'console_scripts': []},
 )

@@ -14,8 +14,10 @@ setup(
     zip_safe=True,
     maintainer='Hybrid control team',
     maintainer_email='robotics@example.com',
-    description=('Hybrid force/motion synchronization controller (thesis eq. 4.29-4.32), the laws it is '
-                 'compared with, the safety layer and the follower node.'),
+    description=(
+        'Hybrid force/motion synchronization controller (thesis eq. 4.29-4.32), the laws it is '
+        'compared with, the safety layer and the follower node.'
+    ),
     license='Apache-2.0',
     entry_points={
         'console_scripts': [

@@ -87,12 +87,19 @@ class LockstepClock(Node):
 
         self._clock_pub = self.create_publisher(CLOCK.msg_type, CLOCK.name, CLOCK.profile)
         self._command_subs = {
-            ns: self.create_subscription(JOINT_COMMAND.msg_type, JOINT_COMMAND.in_namespace(ns),
-                                         self._command_callback(ns), JOINT_COMMAND.reader_profile(COORDINATOR))
-            for ns in self.plants}
+            ns: self.create_subscription(
+                JOINT_COMMAND.msg_type,
+                JOINT_COMMAND.in_namespace(ns),
+                self._command_callback(ns),
+                JOINT_COMMAND.reader_profile(COORDINATOR),
+            )
+            for ns in self.plants
+        }
         self._timer = self.create_timer(POLL_PERIOD_S, self._on_poll)
-        self.get_logger().info(f'lockstep clock: {self.steps} steps of {self.period} s for {self.plants}; '
-                               f'waiting for {self.expected_clock_subscribers} /clock subscribers')
+        self.get_logger().info(
+            f'lockstep clock: {self.steps} steps of {self.period} s for {self.plants}; '
+            f'waiting for {self.expected_clock_subscribers} /clock subscribers'
+        )
 
     def _declare_parameters(self) -> tuple[str, GraphOptions]:
         """Declare and validate the parameters; (the leader's namespace, the graph's options)."""
@@ -100,13 +107,18 @@ class LockstepClock(Node):
         self.steps = declare(self, 'steps', 1, 'Number of control steps to run (t_0 .. t_{steps-1})')
         plants = declare(self, 'plants', ['leader', 'follower'], 'Namespaces of the plants to keep in lockstep')
         leader = declare(self, 'leader', 'leader', 'Which plant namespace is the leader (the others are followers)')
-        acceleration = declare(self, 'leader_acceleration', 'measured',
-                               "The follower controllers' leader acceleration source: 'measured' or 'estimated'")
+        acceleration = declare(
+            self,
+            'leader_acceleration',
+            'measured',
+            "The follower controllers' leader acceleration source: 'measured' or 'estimated'",
+        )
         recorder = declare(self, 'recorder', False, 'A recorder is part of the graph: wait for its subscriptions too')
         self.startup_timeout = declare(self, 'startup_timeout_s', 60.0, 'Fail if the graph is not ready in this time')
         self.step_timeout = declare(self, 'step_timeout_s', 10.0, 'Fail if one step takes longer than this (wall)')
-        self.start_only = declare(self, 'start_only', False,
-                                  'Realtime: publish t_0 when ready (start signal), then finish')
+        self.start_only = declare(
+            self, 'start_only', False, 'Realtime: publish t_0 when ready (start signal), then finish'
+        )
         reject_unknown_parameters(self)
         require(isinstance(self.period, float), 'period', f'expected a double, got {self.period!r}')
         try:
@@ -114,14 +126,20 @@ class LockstepClock(Node):
         except ValueError as exc:
             require(False, 'period', str(exc))
         require(self.steps >= 1, 'steps', f'expected an integer >= 1, got {self.steps}')
-        require(len(plants) >= 1 and all(isinstance(p, str) and p.strip('/') for p in plants), 'plants',
-                f'expected a non-empty list of namespaces, got {list(plants)!r}')
+        require(
+            len(plants) >= 1 and all(isinstance(p, str) and p.strip('/') for p in plants),
+            'plants',
+            f'expected a non-empty list of namespaces, got {list(plants)!r}',
+        )
         self.plants = ['/' + p.strip('/') for p in plants]
         require(len(set(self.plants)) == len(self.plants), 'plants', f'duplicate namespace in {self.plants}')
         leader = '/' + leader.strip('/')
         require(leader in self.plants, 'leader', f'expected one of the plants {self.plants}, got {leader!r}')
-        require(acceleration in ACCELERATION_SOURCES, 'leader_acceleration',
-                f'expected one of {list(ACCELERATION_SOURCES)}, got {acceleration!r}')
+        require(
+            acceleration in ACCELERATION_SOURCES,
+            'leader_acceleration',
+            f'expected one of {list(ACCELERATION_SOURCES)}, got {acceleration!r}',
+        )
         require(self.startup_timeout >= 0, 'startup_timeout_s', f'expected >= 0, got {self.startup_timeout}')
         require(self.step_timeout >= 0, 'step_timeout_s', f'expected >= 0, got {self.step_timeout}')
         return leader, GraphOptions('realtime' if self.start_only else 'lockstep', acceleration, recorder)
@@ -173,8 +191,10 @@ class LockstepClock(Node):
             self._clock_pub.publish(Clock(clock=step_stamp(self.k, self.period)))
         if self.step_timeout and now - self._last_progress > self.step_timeout:
             waiting = [ns for ns in self.plants if ns not in self._answered]
-            self._fail(f'step {self.k} (t = {self.k * self.period:.3f} s) not completed after {self.step_timeout} s: '
-                       f'no command stamped t_{self.k} from {waiting}')
+            self._fail(
+                f'step {self.k} (t = {self.k * self.period:.3f} s) not completed after {self.step_timeout} s: '
+                f'no command stamped t_{self.k} from {waiting}'
+            )
 
     def _command_callback(self, ns: str) -> Callable[[JointState], None]:
         return lambda msg: self._on_command(ns, msg)
@@ -196,8 +216,10 @@ class LockstepClock(Node):
             if self.k >= self.steps:
                 self.done = True
                 self.wall_time_s = time.monotonic() - self._started
-                self.get_logger().info(f'lockstep done: {self.steps} steps ({self.steps * self.period:.3f} s sim) in '
-                                       f'{self.wall_time_s:.3f} s wall')
+                self.get_logger().info(
+                    f'lockstep done: {self.steps} steps ({self.steps * self.period:.3f} s sim) in '
+                    f'{self.wall_time_s:.3f} s wall'
+                )
 
     def _publish_clock(self, k: int) -> None:
         self.k = k

@@ -44,11 +44,13 @@ def rotation_zyx(theta: np.ndarray) -> np.ndarray:
     cf, sf = math.cos(phi), math.sin(phi)
     ct, st = math.cos(th), math.sin(th)
     cp, sp = math.cos(psi), math.sin(psi)
-    return np.array([
-        [cf * ct, -sf * cp + cf * st * sp, sf * sp + cf * st * cp],
-        [sf * ct, cf * cp + sf * st * sp, -cf * sp + sf * st * cp],
-        [-st, ct * sp, ct * cp],
-    ])
+    return np.array(
+        [
+            [cf * ct, -sf * cp + cf * st * sp, sf * sp + cf * st * cp],
+            [sf * ct, cf * cp + sf * st * sp, -cf * sp + sf * st * cp],
+            [-st, ct * sp, ct * cp],
+        ]
+    )
 
 
 @overload
@@ -72,12 +74,14 @@ def euler_zyx(rotation: np.ndarray, previous: Sequence[float] | np.ndarray | Non
     continuous (no 2π jumps). θ never wraps on the principal branch.
     """
     r = rotation
-    return np.array(euler_zyx_entries(float(r[0, 0]), float(r[1, 0]), float(r[2, 0]), float(r[2, 1]),
-                                      float(r[2, 2]), previous))
+    return np.array(
+        euler_zyx_entries(float(r[0, 0]), float(r[1, 0]), float(r[2, 0]), float(r[2, 1]), float(r[2, 2]), previous)
+    )
 
 
-def euler_zyx_entries(r00: float, r10: float, r20: float, r21: float, r22: float,
-                      previous: Sequence[float] | np.ndarray | None = None) -> tuple[float, float, float]:
+def euler_zyx_entries(
+    r00: float, r10: float, r20: float, r21: float, r22: float, previous: Sequence[float] | np.ndarray | None = None
+) -> tuple[float, float, float]:
     """:func:`euler_zyx` from the five entries of R it reads, on floats (the per-step path)."""
     theta = math.atan2(-r20, math.hypot(r00, r10))
     phi = math.atan2(r10, r00)
@@ -99,8 +103,10 @@ def checked_cos_theta(theta: float, min_cos_theta: float = MIN_COS_THETA) -> flo
 
 # --- the per-step scalar core (floats, no arrays): B^-1 and Ḃ of 4.6 from cos/sin of φ and θ ---------
 
-def euler_trig(phi: float, theta: float, min_cos_theta: float = MIN_COS_THETA) -> tuple[float, float, float, float,
-                                                                                      float]:
+
+def euler_trig(
+    phi: float, theta: float, min_cos_theta: float = MIN_COS_THETA
+) -> tuple[float, float, float, float, float]:
     """cos φ, sin φ, cos θ, sin θ, tan θ: every trigonometric entry of B and B^-1 (4.6).
 
     cos θ is checked first (:func:`checked_cos_theta`), so this raises :class:`EulerSingularityError`
@@ -117,22 +123,37 @@ def b_inverse_entries(cf: float, sf: float, ct: float, tt: float) -> tuple[float
     return cf * tt, sf * tt, -sf, cf, cf / ct, sf / ct
 
 
-def b_inverse_times(cf: float, sf: float, ct: float, tt: float, x0: float, x1: float,
-                    x2: float) -> tuple[float, float, float]:
+def b_inverse_times(
+    cf: float, sf: float, ct: float, tt: float, x0: float, x1: float, x2: float
+) -> tuple[float, float, float]:
     """B^-1 x (4.6) as three floats, e.g. Θ̇ = B^-1 ω (4.5)."""
     return cf * tt * x0 + sf * tt * x1 + x2, -sf * x0 + cf * x1, (cf * x0 + sf * x1) / ct
 
 
-def b_dot_times(cf: float, sf: float, ct: float, st: float, dphi: float, dth: float,
-                dpsi: float) -> tuple[float, float, float]:
+def b_dot_times(
+    cf: float, sf: float, ct: float, st: float, dphi: float, dth: float, dpsi: float
+) -> tuple[float, float, float]:
     """Ḃ(Θ, Θ̇) Θ̇ (B of 4.6) from cos/sin of φ and θ and Θ̇, as three floats."""
-    return (-cf * dphi * dth + (-sf * ct * dphi - cf * st * dth) * dpsi,
-            -sf * dphi * dth + (cf * ct * dphi - sf * st * dth) * dpsi,
-            -ct * dth * dpsi)
+    return (
+        -cf * dphi * dth + (-sf * ct * dphi - cf * st * dth) * dpsi,
+        -sf * dphi * dth + (cf * ct * dphi - sf * st * dth) * dpsi,
+        -ct * dth * dpsi,
+    )
 
 
-def euler_acceleration_entries(cf: float, sf: float, ct: float, st: float, tt: float, dphi: float, dth: float,
-                               dpsi: float, a0: float, a1: float, a2: float) -> tuple[float, float, float]:
+def euler_acceleration_entries(
+    cf: float,
+    sf: float,
+    ct: float,
+    st: float,
+    tt: float,
+    dphi: float,
+    dth: float,
+    dpsi: float,
+    a0: float,
+    a1: float,
+    a2: float,
+) -> tuple[float, float, float]:
     """Θ̈ = B^-1 (ω̇ - Ḃ Θ̇) (the derivative of 4.5) as three floats, from :func:`euler_trig`'s five
     entries, Θ̇ = (φ̇, θ̇, ψ̇) and ω̇ = (a0, a1, a2) (flat floats: this runs twice per control step)."""
     b0, b1, b2 = b_dot_times(cf, sf, ct, st, dphi, dth, dpsi)  # Ḃ Θ̇
@@ -153,11 +174,13 @@ def b_matrix_dot(theta: np.ndarray, theta_dot: np.ndarray) -> np.ndarray:
     dphi, dth, _ = theta_dot
     cf, sf = math.cos(phi), math.sin(phi)
     ct, st = math.cos(th), math.sin(th)
-    return np.array([
-        [0.0, -cf * dphi, -sf * ct * dphi - cf * st * dth],
-        [0.0, -sf * dphi, cf * ct * dphi - sf * st * dth],
-        [0.0, 0.0, -ct * dth],
-    ])
+    return np.array(
+        [
+            [0.0, -cf * dphi, -sf * ct * dphi - cf * st * dth],
+            [0.0, -sf * dphi, cf * ct * dphi - sf * st * dth],
+            [0.0, 0.0, -ct * dth],
+        ]
+    )
 
 
 def b_matrix_inverse(theta: np.ndarray, min_cos_theta: float = MIN_COS_THETA) -> np.ndarray:
@@ -165,8 +188,10 @@ def b_matrix_inverse(theta: np.ndarray, min_cos_theta: float = MIN_COS_THETA) ->
     cf, sf, ct, _, tt = euler_trig(theta[0], theta[1], min_cos_theta)
     b00, b01, b10, b11, b20, b21 = b_inverse_entries(cf, sf, ct, tt)
     # Rows: φ̇, θ̇, ψ̇ from ω.
-    return np.array([
-        [b00, b01, 1.0],
-        [b10, b11, 0.0],
-        [b20, b21, 0.0],
-    ])
+    return np.array(
+        [
+            [b00, b01, 1.0],
+            [b10, b11, 0.0],
+            [b20, b21, 0.0],
+        ]
+    )

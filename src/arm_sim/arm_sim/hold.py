@@ -26,8 +26,15 @@ DEFAULT_DAMPING = 20.0
 k_d T = 0.2 < 2 at the 10 ms period."""
 
 
-def joint_hold_torque(model: ArmModel, data: pin.Data, q: np.ndarray, qd: np.ndarray, q_ref: np.ndarray | None = None,
-                      stiffness: float = DEFAULT_STIFFNESS, damping: float = DEFAULT_DAMPING) -> np.ndarray:
+def joint_hold_torque(
+    model: ArmModel,
+    data: pin.Data,
+    q: np.ndarray,
+    qd: np.ndarray,
+    q_ref: np.ndarray | None = None,
+    stiffness: float = DEFAULT_STIFFNESS,
+    damping: float = DEFAULT_DAMPING,
+) -> np.ndarray:
     """τ_hold (see the module docstring); ``q_ref`` None = hold where it is (pure damping)."""
     q = np.asarray(q, dtype=float)
     qd = np.asarray(qd, dtype=float)

@@ -13,8 +13,16 @@ class UnreachablePoseError(ValueError):
     """IK did not converge: the task pose is out of reach from the given initial guess."""
 
 
-def solve_ik(model: ArmModel, pose: np.ndarray, initial_guess: np.ndarray, *, damping: float = 1e-4,
-             tolerance: float = 1e-10, max_iterations: int = 500, max_step: float = 0.2) -> np.ndarray:
+def solve_ik(
+    model: ArmModel,
+    pose: np.ndarray,
+    initial_guess: np.ndarray,
+    *,
+    damping: float = 1e-4,
+    tolerance: float = 1e-10,
+    max_iterations: int = 500,
+    max_step: float = 0.2,
+) -> np.ndarray:
     """q with flange pose = ``pose`` (position error and rotation log below ``tolerance``).
 
     Levenberg-Marquardt steps q += J^T (J J^T + λ I)^-1 e on e = [p_d - p; log3(R_d R^T)]
@@ -41,4 +49,5 @@ def solve_ik(model: ArmModel, pose: np.ndarray, initial_guess: np.ndarray, *, da
         q = q + dq
     raise UnreachablePoseError(
         f'task pose {np.round(pose, 4).tolist()} unreachable from initial guess {np.round(initial_guess, 3).tolist()}: '
-        f'IK residual {np.linalg.norm(err):.3e} after {max_iterations} iterations')
+        f'IK residual {np.linalg.norm(err):.3e} after {max_iterations} iterations'
+    )

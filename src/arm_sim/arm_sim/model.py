@@ -90,10 +90,12 @@ class ArmModel:
             parent_frame = model.addBodyFrame(f'link_{i + 1}', jid, pin.SE3.Identity(), joint_frame)
             parent = jid
         self.flange_frame_id = model.addFrame(
-            pin.Frame(FLANGE_FRAME, parent, parent_frame, placements[-1], pin.FrameType.OP_FRAME))
+            pin.Frame(FLANGE_FRAME, parent, parent_frame, placements[-1], pin.FrameType.OP_FRAME)
+        )
         model.gravity = pin.Motion(np.asarray(config.gravity, dtype=float), np.zeros(3))
-        model.effortLimit = (np.full(N_JOINTS, np.inf) if config.torque_limits is None
-                             else np.asarray(config.torque_limits, dtype=float))
+        model.effortLimit = (
+            np.full(N_JOINTS, np.inf) if config.torque_limits is None else np.asarray(config.torque_limits, dtype=float)
+        )
         self.model = model
         self.joint_names = [f'joint_{i + 1}' for i in range(N_JOINTS)]
         self._zero = np.zeros(N_JOINTS)
@@ -120,8 +122,9 @@ class ArmModel:
         v = pin.getFrameVelocity(self.model, data, self.flange_frame_id, LWA)
         return oMf.translation.copy(), v.linear.copy()
 
-    def flange_motion(self, data: pin.Data, q: np.ndarray, qd: np.ndarray,
-                      qdd: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    def flange_motion(
+        self, data: pin.Data, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(R, p, twist [v; ω], classical acceleration J q̈ + J̇ q̇) of the flange, world frame.
 
         One forward-kinematics pass, no dynamics: what a leader's measured motion needs.

@@ -47,15 +47,23 @@ class PlantConfig:
     def from_dict(cls, data: object, key: str = 'plant') -> PlantConfig:
         data = as_mapping(data, key)
         check_keys(data, key, set(), {'substeps', 'integrator'})
-        return cls(as_int(data.get('substeps', 2), f'{key}.substeps', 1),
-                   choice(data.get('integrator', 'rk4'), f'{key}.integrator', INTEGRATORS))
+        return cls(
+            as_int(data.get('substeps', 2), f'{key}.substeps', 1),
+            choice(data.get('integrator', 'rk4'), f'{key}.integrator', INTEGRATORS),
+        )
 
 
 class ArmPlant:
     """One simulated arm (optionally touching a wall), advanced one control period at a time."""
 
-    def __init__(self, model: ArmModel, q0: np.ndarray, qd0: np.ndarray | None = None,
-                 wall: Wall | None = None, config: PlantConfig = PlantConfig()) -> None:
+    def __init__(
+        self,
+        model: ArmModel,
+        q0: np.ndarray,
+        qd0: np.ndarray | None = None,
+        wall: Wall | None = None,
+        config: PlantConfig = PlantConfig(),
+    ) -> None:
         self.arm = model
         self.data = model.new_data()
         self.wall = wall

@@ -142,17 +142,31 @@ class PlantNode(CountsDrops, FlushesLoopTiming, Node):
         arm = declare(self, 'arm', '', "'leader' or 'follower' ('' = last part of the namespace)")
         prefix = declare(self, 'joint_name_prefix', '', "Joint names are <prefix>1..6 ('' = '<arm>_joint_')")
         clock_mode = declare(self, 'clock_mode', 'lockstep', "'lockstep' (advance on /clock + command) or 'realtime'")
-        self.realtime_steps = declare(self, 'steps', 0,
-                                      'realtime: stop after this many periods (0 = run until stopped)')
-        self.command_timeout = declare(self, 'command_timeout_periods', 10,
-                                       'realtime: own hold after this many periods without a new command (0 = never)')
-        require(isinstance(self.realtime_steps, int) and self.realtime_steps >= 0, 'steps',
-                f'expected an integer >= 0, got {self.realtime_steps!r}')
-        require(isinstance(self.command_timeout, int) and self.command_timeout >= 0, 'command_timeout_periods',
-                f'expected an integer >= 0, got {self.command_timeout!r}')
+        self.realtime_steps = declare(
+            self, 'steps', 0, 'realtime: stop after this many periods (0 = run until stopped)'
+        )
+        self.command_timeout = declare(
+            self,
+            'command_timeout_periods',
+            10,
+            'realtime: own hold after this many periods without a new command (0 = never)',
+        )
+        require(
+            isinstance(self.realtime_steps, int) and self.realtime_steps >= 0,
+            'steps',
+            f'expected an integer >= 0, got {self.realtime_steps!r}',
+        )
+        require(
+            isinstance(self.command_timeout, int) and self.command_timeout >= 0,
+            'command_timeout_periods',
+            f'expected an integer >= 0, got {self.command_timeout!r}',
+        )
         arm = arm or self.get_namespace().rstrip('/').rsplit('/', 1)[-1]
-        require(arm in ARM_KINDS, 'arm',
-                f'expected one of {list(ARM_KINDS)}, got {arm!r} (set it, or run in namespace /leader or /follower)')
+        require(
+            arm in ARM_KINDS,
+            'arm',
+            f'expected one of {list(ARM_KINDS)}, got {arm!r} (set it, or run in namespace /leader or /follower)',
+        )
         require(clock_mode in CLOCK_MODES, 'clock_mode', f'expected one of {list(CLOCK_MODES)}, got {clock_mode!r}')
         reject_unknown_parameters(self)
         return scenario_file, arm, prefix, clock_mode
@@ -190,15 +204,22 @@ class PlantNode(CountsDrops, FlushesLoopTiming, Node):
         self._full_msg.joint_names = self.joint_names
         self._full_msg.points = [JointTrajectoryPoint(time_from_start=Duration())]
         self._state_pub = self.create_publisher(JOINT_STATES.msg_type, JOINT_STATES.name, JOINT_STATES.profile)
-        self._full_pub = self.create_publisher(JOINT_STATE_FULL.msg_type, JOINT_STATE_FULL.name,
-                                               JOINT_STATE_FULL.profile)
-        self._command_sub = self.create_subscription(JOINT_COMMAND.msg_type, JOINT_COMMAND.name, self._on_command,
-                                                     JOINT_COMMAND.reader_profile(PLANT, self.clock_mode))
-        self._clock_sub = self.create_subscription(CLOCK.msg_type, CLOCK.name, self._on_clock,
-                                                   CLOCK.reader_profile(PLANT, self.clock_mode))
+        self._full_pub = self.create_publisher(
+            JOINT_STATE_FULL.msg_type, JOINT_STATE_FULL.name, JOINT_STATE_FULL.profile
+        )
+        self._command_sub = self.create_subscription(
+            JOINT_COMMAND.msg_type,
+            JOINT_COMMAND.name,
+            self._on_command,
+            JOINT_COMMAND.reader_profile(PLANT, self.clock_mode),
+        )
+        self._clock_sub = self.create_subscription(
+            CLOCK.msg_type, CLOCK.name, self._on_clock, CLOCK.reader_profile(PLANT, self.clock_mode)
+        )
         self._timer: Timer | None = None
-        self._timing = (LoopTimingPublisher(self, PLANT_FIELDS, PLANT_LOOP_TIMING.name)
-                        if self.clock_mode == 'realtime' else None)
+        self._timing = (
+            LoopTimingPublisher(self, PLANT_FIELDS, PLANT_LOOP_TIMING.name) if self.clock_mode == 'realtime' else None
+        )
 
     # --- lockstep -------------------------------------------------------------------------------
     def _on_clock(self, msg: Clock) -> None:
@@ -231,8 +252,10 @@ class PlantNode(CountsDrops, FlushesLoopTiming, Node):
             return
         if self.clock_mode == 'realtime':
             if k < self._latest_command_k or k > self.k:
-                self._drops('stamp_backwards' if k < self._latest_command_k else 'stamp_future',
-                            f'joint_command for step {k} out of order (latest {self._latest_command_k}, now {self.k})')
+                self._drops(
+                    'stamp_backwards' if k < self._latest_command_k else 'stamp_future',
+                    f'joint_command for step {k} out of order (latest {self._latest_command_k}, now {self.k})',
+                )
                 return
             if self._latest_command_k < k == self.k:
                 self._pending_offset = arrived - self._published_at
@@ -242,9 +265,11 @@ class PlantNode(CountsDrops, FlushesLoopTiming, Node):
                 self.get_logger().info(f'command for step {k} arrived: own hold ended')
             return
         if k != self.k or self._published_k != self.k:
-            self._drops('stamp_backwards' if k < self.k else 'stamp_future',
-                        f'joint_command for step {k}, but the plant is at step {self.k}'
-                        + ('' if self._published_k == self.k else ' (state not published yet)'))
+            self._drops(
+                'stamp_backwards' if k < self.k else 'stamp_future',
+                f'joint_command for step {k}, but the plant is at step {self.k}'
+                + ('' if self._published_k == self.k else ' (state not published yet)'),
+            )
             return
         self.plant.step(tau, self.period)
         self.k += 1
@@ -287,8 +312,12 @@ class PlantNode(CountsDrops, FlushesLoopTiming, Node):
         log = self._timing.log
         if self._timing_row is not None:  # the previous state's row: its command latency is now known
             log.add(*self._timing_row, math.nan if offset is None else offset)
-        self._timing_row = (float(self.k), wake_ns * 1e-9, log.period_since_last(wake_ns),
-                            (wake_ns - self._start_ns - self.k * self._period_ns) * 1e-9)
+        self._timing_row = (
+            float(self.k),
+            wake_ns * 1e-9,
+            log.period_since_last(wake_ns),
+            (wake_ns - self._start_ns - self.k * self._period_ns) * 1e-9,
+        )
         if self.realtime_steps and self.k >= self.realtime_steps:
             self._timer.cancel()
             self.finished = True
@@ -320,8 +349,10 @@ class PlantNode(CountsDrops, FlushesLoopTiming, Node):
         p = self.plant
         if self._hold_reference is None:
             self._hold_reference = p.q.copy()
-            self.get_logger().warning(f'no command since step {self._latest_command_k} ({self.command_timeout} '
-                                      'periods): applying the plant\'s own hold until a command arrives')
+            self.get_logger().warning(
+                f'no command since step {self._latest_command_k} ({self.command_timeout} '
+                "periods): applying the plant's own hold until a command arrives"
+            )
         p.step(joint_hold_torque(self.model, self._hold_data, p.q, p.qd, self._hold_reference), self.period)
         self.held_periods += 1
 

@@ -64,8 +64,14 @@ class RobotConfig:
             rk = f'{key}.dh[{i}]'
             row = as_mapping(row, rk)
             check_keys(row, rk, {'theta', 'd', 'a', 'alpha'})
-            rows.append(DHRow(as_float(row['theta'], f'{rk}.theta'), as_float(row['d'], f'{rk}.d'),
-                              as_float(row['a'], f'{rk}.a'), as_float(row['alpha'], f'{rk}.alpha')))
+            rows.append(
+                DHRow(
+                    as_float(row['theta'], f'{rk}.theta'),
+                    as_float(row['d'], f'{rk}.d'),
+                    as_float(row['a'], f'{rk}.a'),
+                    as_float(row['alpha'], f'{rk}.alpha'),
+                )
+            )
         links_data = data['links']
         if not isinstance(links_data, list) or len(links_data) != N_JOINTS:
             raise ConfigError(f'{key}.links: expected a list of {N_JOINTS} links')
@@ -74,15 +80,26 @@ class RobotConfig:
             lk = f'{key}.links[{i}]'
             link = as_mapping(link, lk)
             check_keys(link, lk, {'mass', 'inertia', 'lc'})
-            links.append(LinkInertia(as_positive(link['mass'], f'{lk}.mass'),
-                                     as_vector(link['inertia'], f'{lk}.inertia', 3, positive=True),
-                                     as_positive(link['lc'], f'{lk}.lc', allow_zero=True)))
+            links.append(
+                LinkInertia(
+                    as_positive(link['mass'], f'{lk}.mass'),
+                    as_vector(link['inertia'], f'{lk}.inertia', 3, positive=True),
+                    as_positive(link['lc'], f'{lk}.lc', allow_zero=True),
+                )
+            )
         limits = data.get('torque_limits')
         torque_limits = None if limits is None else as_vector(limits, f'{key}.torque_limits', N_JOINTS, positive=True)
-        convention = choice(data.get('com_convention', 'toward_next_origin'), f'{key}.com_convention',
-                            ('toward_next_origin',))
-        return cls(rows[0], tuple(rows[1:]), tuple(links), as_vector(data['gravity'], f'{key}.gravity', 3),
-                   convention, torque_limits)
+        convention = choice(
+            data.get('com_convention', 'toward_next_origin'), f'{key}.com_convention', ('toward_next_origin',)
+        )
+        return cls(
+            rows[0],
+            tuple(rows[1:]),
+            tuple(links),
+            as_vector(data['gravity'], f'{key}.gravity', 3),
+            convention,
+            torque_limits,
+        )
 
     @classmethod
     def from_file(cls, path: str | Path) -> RobotConfig:
@@ -96,12 +113,14 @@ def dh_transform(theta: float, d: float, a: float, alpha: float) -> np.ndarray:
     """Homogeneous A = Rz(theta) Tz(d) Tx(a) Rx(alpha) (standard DH)."""
     ct, st = np.cos(theta), np.sin(theta)
     ca, sa = np.cos(alpha), np.sin(alpha)
-    return np.array([
-        [ct, -st * ca, st * sa, a * ct],
-        [st, ct * ca, -ct * sa, a * st],
-        [0.0, sa, ca, d],
-        [0.0, 0.0, 0.0, 1.0],
-    ])
+    return np.array(
+        [
+            [ct, -st * ca, st * sa, a * ct],
+            [st, ct * ca, -ct * sa, a * st],
+            [0.0, sa, ca, d],
+            [0.0, 0.0, 0.0, 1.0],
+        ]
+    )
 
 
 def dh_forward_kinematics(config: RobotConfig, q: np.ndarray) -> list[np.ndarray]:

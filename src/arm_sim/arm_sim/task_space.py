@@ -40,12 +40,20 @@ class TaskState:
 def _b_dot_times(theta: np.ndarray, theta_dot: np.ndarray) -> tuple[float, float, float]:
     """Ḃ(Θ, Θ̇) Θ̇ as three floats (:func:`arm_sim.euler.b_dot_times` on arrays)."""
     phi, th = float(theta[0]), float(theta[1])
-    return b_dot_times(math.cos(phi), math.sin(phi), math.cos(th), math.sin(th),
-                       float(theta_dot[0]), float(theta_dot[1]), float(theta_dot[2]))
+    return b_dot_times(
+        math.cos(phi),
+        math.sin(phi),
+        math.cos(th),
+        math.sin(th),
+        float(theta_dot[0]),
+        float(theta_dot[1]),
+        float(theta_dot[2]),
+    )
 
 
-def euler_acceleration(theta: np.ndarray, theta_dot: np.ndarray, b_inverse: np.ndarray,
-                       omega_dot: np.ndarray) -> np.ndarray:
+def euler_acceleration(
+    theta: np.ndarray, theta_dot: np.ndarray, b_inverse: np.ndarray, omega_dot: np.ndarray
+) -> np.ndarray:
     """Θ̈ = B^-1 (ω̇ - Ḃ Θ̇), from ω = B Θ̇."""
     b0, b1, b2 = _b_dot_times(theta, theta_dot)
     return b_inverse @ np.array([omega_dot[0] - b0, omega_dot[1] - b1, omega_dot[2] - b2])
@@ -64,16 +72,21 @@ def analytical_jacobian(jacobian: np.ndarray, b_inverse: np.ndarray) -> np.ndarr
     return np.vstack((jacobian[:3], np.dot(b_inverse, jacobian[3:])))
 
 
-def analytical_jacobian_dot_times(jdot_qdot: np.ndarray, theta: np.ndarray, theta_dot: np.ndarray,
-                                  b_inverse: np.ndarray) -> np.ndarray:
+def analytical_jacobian_dot_times(
+    jdot_qdot: np.ndarray, theta: np.ndarray, theta_dot: np.ndarray, b_inverse: np.ndarray
+) -> np.ndarray:
     """J̇_a q̇ = [J̇_v q̇; B^-1 (J̇_ω q̇ - Ḃ Θ̇)] (the q̇ term of 4.10: d/dt(B^-1 J_ω) q̇ from ω = B Θ̇)."""
     out = jdot_qdot.copy()
     out[3:] = euler_acceleration(theta, theta_dot, b_inverse, out[3:])
     return out
 
 
-def task_state(terms: ArmTerms, qd: np.ndarray, previous_euler: Sequence[float] | np.ndarray | None = None,
-               min_cos_theta: float = MIN_COS_THETA) -> TaskState:
+def task_state(
+    terms: ArmTerms,
+    qd: np.ndarray,
+    previous_euler: Sequence[float] | np.ndarray | None = None,
+    min_cos_theta: float = MIN_COS_THETA,
+) -> TaskState:
     """X (4.8), Ẋ = J_a q̇ (4.9), J_a (4.11) and J̇_a q̇ (4.10) of the flange.
 
     Raises :class:`arm_sim.euler.EulerSingularityError` near θ = ±π/2.
@@ -121,9 +134,15 @@ class RigidTransform:
         return cls(np.eye(3), np.zeros(3))
 
 
-def leader_task_motion(rotation: np.ndarray, position: np.ndarray, twist: np.ndarray, accel: np.ndarray,
-                       transform: RigidTransform, previous_euler: Sequence[float] | np.ndarray | None = None,
-                       min_cos_theta: float = MIN_COS_THETA) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def leader_task_motion(
+    rotation: np.ndarray,
+    position: np.ndarray,
+    twist: np.ndarray,
+    accel: np.ndarray,
+    transform: RigidTransform,
+    previous_euler: Sequence[float] | np.ndarray | None = None,
+    min_cos_theta: float = MIN_COS_THETA,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Leader X_l, Ẋ_l, Ẍ_l in the follower's world frame from its measured flange motion.
 
     ``twist`` = J q̇_l and ``accel`` = J q̈_l + J̇ q̇_l (classical) in the leader's base frame
@@ -141,8 +160,7 @@ def leader_task_motion(rotation: np.ndarray, position: np.ndarray, twist: np.nda
     b_inv = b_matrix_inverse(theta, min_cos_theta)
     theta_dot = b_inv @ w
     theta_ddot = euler_acceleration(theta, theta_dot, b_inv, wd)
-    return (np.concatenate([world_position, theta]), np.concatenate([v, theta_dot]),
-            np.concatenate([a, theta_ddot]))
+    return (np.concatenate([world_position, theta]), np.concatenate([v, theta_dot]), np.concatenate([a, theta_ddot]))
 
 
 def pose_error(reference: np.ndarray, pose: np.ndarray) -> np.ndarray:

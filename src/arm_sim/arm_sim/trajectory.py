@@ -73,7 +73,11 @@ def trajectory_from_dict(data: object, key: str) -> ConstantPose | Circle:
     radius = as_float(data['radius'], f'{key}.radius')
     if radius <= 0:
         raise ConfigError(f'{key}.radius: expected a positive number, got {radius}')
-    return Circle(as_vector(data['center'], f'{key}.center', 3), radius,
-                  as_float(data['angular_velocity'], f'{key}.angular_velocity'),
-                  as_vector(data['orientation'], f'{key}.orientation', 3),
-                  (_AXES[plane[0]], _AXES[plane[1]]), as_float(data.get('phase', 0.0), f'{key}.phase'))
+    return Circle(
+        as_vector(data['center'], f'{key}.center', 3),
+        radius,
+        as_float(data['angular_velocity'], f'{key}.angular_velocity'),
+        as_vector(data['orientation'], f'{key}.orientation', 3),
+        (_AXES[plane[0]], _AXES[plane[1]]),
+        as_float(data.get('phase', 0.0), f'{key}.phase'),
+    )

@@ -1,6 +1,6 @@
 """Export the DH model as URDF so real ROS tools (robot_state_publisher, RViz) can show the arm.
 
-    python -m arm_sim.urdf config/robot.yaml --prefix follower_ -o config/hybrid_arm.urdf
+python -m arm_sim.urdf config/robot.yaml --prefix follower_ -o config/hybrid_arm.urdf
 """
 
 from __future__ import annotations

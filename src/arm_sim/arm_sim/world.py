@@ -43,8 +43,9 @@ def resolve_scenario_path(name_or_path: str | Path) -> Path:
         return path
     candidate = scenario_dir() / f'{name_or_path}.yaml'
     if not candidate.is_file():
-        raise ConfigError(f'unknown scenario {str(name_or_path)!r}: choose one of {scenario_names()} '
-                          'or give a file path')
+        raise ConfigError(
+            f'unknown scenario {str(name_or_path)!r}: choose one of {scenario_names()} or give a file path'
+        )
     return candidate
 
 
@@ -106,9 +107,12 @@ class LeaderStart:
         for required in ('trajectory', 'initial_guess'):
             if required not in data:
                 raise ConfigError(f'{key}.{required}: missing required key')
-        return cls(trajectory_from_dict(data['trajectory'], f'{key}.trajectory'),
-                   as_vector(data['initial_guess'], f'{key}.initial_guess', 6), start == 'on_trajectory',
-                   transform_from_dict(data.get('transform', {}), f'{key}.transform'))
+        return cls(
+            trajectory_from_dict(data['trajectory'], f'{key}.trajectory'),
+            as_vector(data['initial_guess'], f'{key}.initial_guess', 6),
+            start == 'on_trajectory',
+            transform_from_dict(data.get('transform', {}), f'{key}.transform'),
+        )
 
 
 @dataclass(frozen=True)
@@ -132,8 +136,15 @@ class WorldSpec:
     @classmethod
     def from_source(cls, data: object, base_dir: Path | None = None) -> WorldSpec:
         data = as_mapping(data, 'scenario')
-        for required in ('duration_s', 'control_period_s', 'robot_file', 'initial_pose', 'initial_guess',
-                         'leader', 'wall'):
+        for required in (
+            'duration_s',
+            'control_period_s',
+            'robot_file',
+            'initial_pose',
+            'initial_guess',
+            'leader',
+            'wall',
+        ):
             if required not in data:
                 raise ConfigError(f'scenario.{required}: missing required key')
         base = scenario_dir() if base_dir is None else Path(base_dir)
@@ -146,11 +157,17 @@ class WorldSpec:
             raise ConfigError(f'duration_s: expected at most {MAX_DURATION_S:g} s, got {duration:g}')
         if period > duration:
             raise ConfigError(f'control_period_s: must not exceed duration_s ({period} > {duration})')
-        return cls(RobotConfig.from_file(robot_file), robot_file, duration, period,
-                   as_vector(data['initial_pose'], 'initial_pose', 6),
-                   as_vector(data['initial_guess'], 'initial_guess', 6),
-                   LeaderStart.from_dict(data['leader']), WallConfig.from_dict(data['wall']),
-                   PlantConfig.from_dict(data.get('plant', {})))
+        return cls(
+            RobotConfig.from_file(robot_file),
+            robot_file,
+            duration,
+            period,
+            as_vector(data['initial_pose'], 'initial_pose', 6),
+            as_vector(data['initial_guess'], 'initial_guess', 6),
+            LeaderStart.from_dict(data['leader']),
+            WallConfig.from_dict(data['wall']),
+            PlantConfig.from_dict(data.get('plant', {})),
+        )
 
 
 def load_world(name_or_path: str | Path) -> tuple[WorldSpec, dict[str, Any]]:

@@ -53,7 +53,7 @@ COL = {name: i for i, name in enumerate(TIMESERIES_COLUMNS)}
 
 def _block(ts: np.ndarray, first: str, n: int = 6) -> np.ndarray:
     i = COL[first]
-    return ts[:, i:i + n]
+    return ts[:, i : i + n]
 
 
 def task_errors(ts: np.ndarray) -> np.ndarray:
@@ -126,12 +126,22 @@ def _contact_figures(t: np.ndarray, force_mag: np.ndarray) -> dict[str, float | 
         return {'first_contact_time_s': None, 'peak_impact_force_N': None, 'contact_fraction_after_first_contact': None}
     k0 = int(np.argmax(in_contact))
     window = (t >= t[k0]) & (t <= t[k0] + IMPACT_WINDOW_S)
-    return {'first_contact_time_s': float(t[k0]), 'peak_impact_force_N': float(force_mag[window].max()),
-            'contact_fraction_after_first_contact': float(in_contact[k0:].mean())}
+    return {
+        'first_contact_time_s': float(t[k0]),
+        'peak_impact_force_N': float(force_mag[window].max()),
+        'contact_fraction_after_first_contact': float(in_contact[k0:].mean()),
+    }
 
 
-def compute_metrics(ts: np.ndarray, scenario: Scenario, *, mode: str, wall_time_s: float,
-                    dropped_messages: int = 0, saturated_steps: int = 0) -> dict[str, Any]:
+def compute_metrics(
+    ts: np.ndarray,
+    scenario: Scenario,
+    *,
+    mode: str,
+    wall_time_s: float,
+    dropped_messages: int = 0,
+    saturated_steps: int = 0,
+) -> dict[str, Any]:
     """The figures of merit of one run (module docstring; DESIGN section 10) from its time series."""
     t = ts[:, COL['t']]
     late = after_settling(t)
@@ -178,6 +188,7 @@ def read_timeseries_csv(path: Path) -> np.ndarray:
 def write_metrics(metrics: dict[str, Any], path: Path) -> None:
     def clean(v: Any) -> Any:
         return None if isinstance(v, float) and not math.isfinite(v) else v
+
     path.write_text(json.dumps({k: clean(v) for k, v in metrics.items()}, indent=2) + '\n')
 
 
@@ -248,6 +259,7 @@ def _plot_path(ts: np.ndarray, scenario: Scenario, path: Path) -> None:
 def plot_run(ts: np.ndarray, scenario: Scenario, model: ArmModel, out_dir: Path) -> list[Path]:
     """Figures in the layout of the thesis's 5.3-5.13: errors, velocity errors, force; XYZ path."""
     import matplotlib
+
     matplotlib.use('Agg')
 
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -257,8 +269,9 @@ def plot_run(ts: np.ndarray, scenario: Scenario, model: ArmModel, out_dir: Path)
     return [errors_png, path_png]
 
 
-def write_run_outputs(ts: np.ndarray, scenario: Scenario, out_dir: Path, metrics: dict[str, Any],
-                      plots: bool = True) -> list[Path]:
+def write_run_outputs(
+    ts: np.ndarray, scenario: Scenario, out_dir: Path, metrics: dict[str, Any], plots: bool = True
+) -> list[Path]:
     """``metrics.json``, ``timeseries.csv``, ``scenario.yaml`` and ``plots/`` into ``out_dir``."""
     import yaml
 

@@ -67,16 +67,26 @@ def topic_counts(bag: Path) -> dict[str, int]:
 LAST_SKIPPED = 0  # steps left out by the last timeseries_from_bag(skip_incomplete=True)
 
 
-def timeseries_from_bag(bag: Path, scenario: Scenario, follower: str = 'follower',
-                        leader: str = 'leader', partial: bool = False, skip_incomplete: bool = False) -> np.ndarray:
+def timeseries_from_bag(
+    bag: Path,
+    scenario: Scenario,
+    follower: str = 'follower',
+    leader: str = 'leader',
+    partial: bool = False,
+    skip_incomplete: bool = False,
+) -> np.ndarray:
     """Rows = commanded steps. ``partial``: stop at the first step lacking a message (a run that was
     killed) instead of raising :class:`BagAnalysisError`. ``skip_incomplete``: leave such steps out
     and go on (realtime runs, where a step's leader state can miss the follower's tick); their number
     is in :data:`LAST_SKIPPED`."""
     global LAST_SKIPPED
     LAST_SKIPPED = 0
-    topics = [f'/{follower}/joint_states', f'/{follower}/joint_command', f'/{follower}/wrench',
-              f'/{leader}/joint_state_full']
+    topics = [
+        f'/{follower}/joint_states',
+        f'/{follower}/joint_command',
+        f'/{follower}/wrench',
+        f'/{leader}/joint_state_full',
+    ]
     msgs = read_messages(bag, topics)
     for needed in topics[:4]:
         if not msgs.get(needed):
@@ -93,8 +103,12 @@ def timeseries_from_bag(bag: Path, scenario: Scenario, follower: str = 'follower
     for stamp in commanded:
         k = round(stamp / period_ns)
         try:
-            js, cmd, wr, lf = (msgs[topics[0]][stamp], msgs[topics[1]][stamp], msgs[topics[2]][stamp],
-                               msgs[topics[3]][stamp])
+            js, cmd, wr, lf = (
+                msgs[topics[0]][stamp],
+                msgs[topics[1]][stamp],
+                msgs[topics[2]][stamp],
+                msgs[topics[3]][stamp],
+            )
         except KeyError as exc:
             if partial:
                 break
@@ -104,8 +118,11 @@ def timeseries_from_bag(bag: Path, scenario: Scenario, follower: str = 'follower
             raise BagAnalysisError(f'{bag}: step {k} (t = {stamp * 1e-9:.2f} s) lacks a message ({exc})') from None
         q, qd = np.asarray(js.position, dtype=np.float64), np.asarray(js.velocity, dtype=np.float64)
         point = lf.points[0]
-        ql, qdl, qddl = (np.asarray(point.positions, dtype=float), np.asarray(point.velocities, dtype=float),
-                         np.asarray(point.accelerations, dtype=float))
+        ql, qdl, qddl = (
+            np.asarray(point.positions, dtype=float),
+            np.asarray(point.velocities, dtype=float),
+            np.asarray(point.accelerations, dtype=float),
+        )
         rot, pos = model.flange_pose(data, q)
         euler = euler_zyx(rot, euler)
         force = sensor_to_world(_vector(wr.wrench), rot)
@@ -113,8 +130,24 @@ def timeseries_from_bag(bag: Path, scenario: Scenario, follower: str = 'follower
         f_d = _vector(desired[stamp].wrench) if stamp in desired else None
         if f_d is None or not np.all(np.isfinite(f_d)):
             f_d = scenario.follower.force_reference.wrench(t)
-        rows.append(np.concatenate([[t], q, qd, np.asarray(cmd.effort, dtype=np.float64), pos, euler, ql, qdl, qddl,
-                                    observer.motion(ql, qdl, qddl).pose, force, f_d]))
+        rows.append(
+            np.concatenate(
+                [
+                    [t],
+                    q,
+                    qd,
+                    np.asarray(cmd.effort, dtype=np.float64),
+                    pos,
+                    euler,
+                    ql,
+                    qdl,
+                    qddl,
+                    observer.motion(ql, qdl, qddl).pose,
+                    force,
+                    f_d,
+                ]
+            )
+        )
     if not rows:
         raise BagAnalysisError(f'{bag}: no commanded steps')
     ts = np.array(rows)
@@ -189,7 +222,7 @@ def loop_timing_rows(bag: Path) -> dict[str, tuple[tuple[str, ...], np.ndarray]]
     fields: dict[str, tuple[str, ...]] = {}
     with Reader(bag) as reader:
         conns = [c for c in reader.connections if c.topic.endswith('_loop_timing')]
-        for conn, _, raw in (reader.messages(connections=conns) if conns else ()):
+        for conn, _, raw in reader.messages(connections=conns) if conns else ():
             msg: Any = store.deserialize_cdr(raw, conn.msgtype)
             dims = msg.layout.dim
             if len(dims) != 2:
@@ -216,9 +249,11 @@ def realtime_timing(bag: Path, namespaces: list[str], period: float) -> dict[str
     latencies = []
     for topic in sorted(rows):
         fields, data = rows[topic]
-        name = topic[:-len('_loop_timing')]
-        nodes[name] = {k: (None if isinstance(v, float) and math.isnan(v) else v)  # JSON-friendly
-                       for k, v in asdict(summarize(data, fields, period)).items()}
+        name = topic[: -len('_loop_timing')]
+        nodes[name] = {
+            k: (None if isinstance(v, float) and math.isnan(v) else v)  # JSON-friendly
+            for k, v in asdict(summarize(data, fields, period)).items()
+        }
         if fields == PLANT_FIELDS:
             lat = data[1:, fields.index('command_latency_s')]
             latencies.append(lat[np.isfinite(lat)])
@@ -226,16 +261,21 @@ def realtime_timing(bag: Path, namespaces: list[str], period: float) -> dict[str
     plants = [v for k, v in nodes.items() if k.endswith('/plant')]
     out: dict[str, object] = {
         'source': 'nodes',
-        **{key: max((v[key] for v in nodes.values() if v[key] is not None), default=None)
-           for key in ('jitter_p50_ms', 'jitter_p99_ms', 'jitter_max_ms')},
+        **{
+            key: max((v[key] for v in nodes.values() if v[key] is not None), default=None)
+            for key in ('jitter_p50_ms', 'jitter_p99_ms', 'jitter_max_ms')
+        },
         'missed_cycles': sum(v['missed_cycles'] for v in nodes.values()),
         'late_commands': sum(v['late_commands'] for v in plants),
         'cycles': sum(v['cycles'] for v in plants),
         'nodes': nodes,
     }
     if latency_ms.size:
-        out.update(latency_p50_ms=float(np.percentile(latency_ms, 50)),
-                   latency_p99_ms=float(np.percentile(latency_ms, 99)), latency_max_ms=float(latency_ms.max()))
+        out.update(
+            latency_p50_ms=float(np.percentile(latency_ms, 50)),
+            latency_p99_ms=float(np.percentile(latency_ms, 99)),
+            latency_max_ms=float(latency_ms.max()),
+        )
     return out
 
 
@@ -274,9 +314,15 @@ def recorder_timing(bag: Path, namespaces: list[str], period: float) -> dict[str
     cycles = sum(len(received.get(f'/{ns}/joint_states', {})) for ns in namespaces)
     out: dict[str, float | int] = {'missed_cycles': missed, 'cycles': int(cycles)}
     if jitter_ms.size:
-        out.update(jitter_p50_ms=float(np.percentile(jitter_ms, 50)), jitter_p99_ms=float(np.percentile(jitter_ms, 99)),
-                   jitter_max_ms=float(jitter_ms.max()))
+        out.update(
+            jitter_p50_ms=float(np.percentile(jitter_ms, 50)),
+            jitter_p99_ms=float(np.percentile(jitter_ms, 99)),
+            jitter_max_ms=float(jitter_ms.max()),
+        )
     if latency_ms.size:
-        out.update(latency_p50_ms=float(np.percentile(latency_ms, 50)),
-                   latency_p99_ms=float(np.percentile(latency_ms, 99)), latency_max_ms=float(latency_ms.max()))
+        out.update(
+            latency_p50_ms=float(np.percentile(latency_ms, 50)),
+            latency_p99_ms=float(np.percentile(latency_ms, 99)),
+            latency_max_ms=float(latency_ms.max()),
+        )
     return out

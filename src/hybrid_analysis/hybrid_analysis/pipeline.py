@@ -34,21 +34,31 @@ def run_headless(scenario: Scenario, out_dir: Path, plots: bool = True) -> dict[
     return metrics
 
 
-def run_graph(scenario: Scenario, out_dir: Path, mode: str = 'lockstep', plots: bool = True, followers: int = 1,
-              domain_id: int | None = None, timeout: float | None = None, rt_priority: int = 0) -> dict[str, Any]:
+def run_graph(
+    scenario: Scenario,
+    out_dir: Path,
+    mode: str = 'lockstep',
+    plots: bool = True,
+    followers: int = 1,
+    domain_id: int | None = None,
+    timeout: float | None = None,
+    rt_priority: int = 0,
+) -> dict[str, Any]:
     """Run ``scenario`` through the node graph, record the bag, analyse it; returns the metrics.
 
     ``rt_priority`` (realtime mode): SCHED_FIFO priority of every node but the recorder
     (``HYBRID_RT_PRIORITY``, see :func:`hybrid_common.node_runner.tune_process`); 0 = normal scheduling.
     Raises :class:`~hybrid_bringup.graph_runner.GraphRunError` when the run failed.
     """
-    recording = record_graph(scenario, out_dir, mode=mode, followers=followers, domain_id=domain_id,
-                             timeout=timeout, rt_priority=rt_priority)
+    recording = record_graph(
+        scenario, out_dir, mode=mode, followers=followers, domain_id=domain_id, timeout=timeout, rt_priority=rt_priority
+    )
     return analyse_recording(recording, scenario, out_dir, plots=plots)
 
 
-def analyse_recording(recording: GraphRecording, scenario: Scenario, out_dir: Path,
-                      plots: bool = True) -> dict[str, Any]:
+def analyse_recording(
+    recording: GraphRecording, scenario: Scenario, out_dir: Path, plots: bool = True
+) -> dict[str, Any]:
     """Metrics, timeseries and plots of a recorded graph run (the first follower's; per follower when several)."""
     bag, namespaces, mode = recording.bag, recording.namespaces, recording.mode
     realtime = mode == 'realtime'
@@ -56,17 +66,26 @@ def analyse_recording(recording: GraphRecording, scenario: Scenario, out_dir: Pa
     incomplete = bag_analysis.LAST_SKIPPED
     counters = status_summary(bag, namespaces)
     loop = loop_wall_time(bag)
-    metrics = compute_metrics(ts, scenario, mode=mode, wall_time_s=loop if loop else recording.wall_time_s,
-                              dropped_messages=counters['dropped_messages'],
-                              saturated_steps=counters['saturated_steps'])
+    metrics = compute_metrics(
+        ts,
+        scenario,
+        mode=mode,
+        wall_time_s=loop if loop else recording.wall_time_s,
+        dropped_messages=counters['dropped_messages'],
+        saturated_steps=counters['saturated_steps'],
+    )
     metrics['dropped_by_reason'] = counters['dropped_by_reason']
     metrics['safety_steps'] = counters['safety_steps']
     metrics['followers'] = len(namespaces)
     if len(namespaces) > 1:
         metrics['per_follower'] = {}
         for ns in namespaces:
-            m = compute_metrics(timeseries_from_bag(bag, scenario, ns, skip_incomplete=realtime), scenario,
-                                mode=mode, wall_time_s=metrics['wall_time_s'])
+            m = compute_metrics(
+                timeseries_from_bag(bag, scenario, ns, skip_incomplete=realtime),
+                scenario,
+                mode=mode,
+                wall_time_s=metrics['wall_time_s'],
+            )
             metrics['per_follower'][ns] = {k: m[k] for k in PER_FOLLOWER_KEYS}
     metrics['total_wall_time_s'] = recording.wall_time_s  # including process start-up and discovery
     if realtime:

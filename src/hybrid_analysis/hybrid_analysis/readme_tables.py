@@ -36,18 +36,35 @@ BEGIN = '<!-- BEGIN generated: {name} -->'
 END = '<!-- END generated: {name} -->'
 """Closing marker of a generated block."""
 
-_BLOCK = re.compile(r'^<!-- BEGIN generated: (?P<name>[\w.-]+) -->\n(?P<body>.*?)^<!-- END generated: (?P=name) -->$',
-                    re.S | re.M)
+_BLOCK = re.compile(
+    r'^<!-- BEGIN generated: (?P<name>[\w.-]+) -->\n(?P<body>.*?)^<!-- END generated: (?P=name) -->$', re.S | re.M
+)
 _MARKER = re.compile(r'^<!-- (?:BEGIN|END) generated: (?P<name>[\w.-]+) -->$', re.M)
 
-SCENARIO_ORDER = ('const_step', 'const_ramp', 'const_sine', 'circle_step', 'circle_ramp', 'circle_sine',
-                  'circle_zero_force', 'position_exact', 'position_wall_closer', 'position_wall_farther')
+SCENARIO_ORDER = (
+    'const_step',
+    'const_ramp',
+    'const_sine',
+    'circle_step',
+    'circle_ramp',
+    'circle_sine',
+    'circle_zero_force',
+    'position_exact',
+    'position_wall_closer',
+    'position_wall_farther',
+)
 """Row order of the headless table: the thesis's chapter-5 order (any other scenario follows, by name)."""
 
 BENCH_BEFORE = {
-    'pinocchio_all_terms_us': '2.41 µs', 'control_step_us': '47.9 µs (19.9)', 'leader_observer_us': '13.0 µs',
-    'control_step_with_leader_us': '65.0 µs (27.0)', 'safe_step_us': 'not measured', 'leader_controller_us': '37.1 µs',
-    'plant_step_us': '110 µs', 'headless_rtf': '27.3', 'lockstep_rtf': '3.06 / – / 1.20',
+    'pinocchio_all_terms_us': '2.41 µs',
+    'control_step_us': '47.9 µs (19.9)',
+    'leader_observer_us': '13.0 µs',
+    'control_step_with_leader_us': '65.0 µs (27.0)',
+    'safe_step_us': 'not measured',
+    'leader_controller_us': '37.1 µs',
+    'plant_step_us': '110 µs',
+    'headless_rtf': '27.3',
+    'lockstep_rtf': '3.06 / – / 1.20',
     'lockstep_fit': '3.39 s per follower',
 }
 """The "before (start of this work)" column: the first benchmark run on this machine, before the optimisation
@@ -57,8 +74,10 @@ of the law, the plant and the nodes (median µs and, in brackets, the ratio to o
 # --- number formats -------------------------------------------------------------------------------
 def _figure(fmt: Callable[[float], str]) -> Callable[[float | None], str]:
     """``fmt`` for a measured figure; '–' for one that is missing (None) or not finite."""
+
     def out(v: float | None) -> str:
         return '–' if v is None or not math.isfinite(v) else fmt(v)
+
     out.__doc__ = fmt.__doc__
     return out
 
@@ -131,12 +150,33 @@ def headless_table(summary: Figures) -> str:
     for name in names:
         m = summary[name]
         contact = m['first_contact_time_s']
-        rows.append([name, f'{m["wall_time_s"]:.2f}', _sci(m['rms_position_error_m']),
-                     _sci(m['rms_orientation_error_rad']), _small(m['force_error_rms_N']), _force(m['peak_force_N']),
-                     'never' if contact is None else f'{contact:.2f}', _force(m['peak_impact_force_N']),
-                     _fraction(m['contact_fraction_after_first_contact'])])
-    return _table(('scenario', 'wall s', 'rms pos m', 'rms orient rad', 'force rms N', 'peak F N', 'first contact s',
-                   'impact peak N', 'contact fraction'), rows)
+        rows.append(
+            [
+                name,
+                f'{m["wall_time_s"]:.2f}',
+                _sci(m['rms_position_error_m']),
+                _sci(m['rms_orientation_error_rad']),
+                _small(m['force_error_rms_N']),
+                _force(m['peak_force_N']),
+                'never' if contact is None else f'{contact:.2f}',
+                _force(m['peak_impact_force_N']),
+                _fraction(m['contact_fraction_after_first_contact']),
+            ]
+        )
+    return _table(
+        (
+            'scenario',
+            'wall s',
+            'rms pos m',
+            'rms orient rad',
+            'force rms N',
+            'peak F N',
+            'first contact s',
+            'impact peak N',
+            'contact fraction',
+        ),
+        rows,
+    )
 
 
 STEP_ROWS = (
@@ -157,22 +197,45 @@ def bench_step_table(bench: Figures) -> str:
     for key, label in STEP_ROWS:
         if key not in bench:
             continue
-        ratio = '1' if key == 'pinocchio_all_terms_us' else _bold(_sig3(bench[key[:-3] + '_ratio']),
-                                                                   key == 'control_step_us')
-        rows.append([label, _sig3(bench[key]['median']), f'{bench[key]["p99"]:.2g}' if bench[key]['p99'] < 100
-                     else f'{bench[key]["p99"]:.0f}', ratio, BENCH_BEFORE.get(key, '')])
-    laws = [k[len('controller_'):-3] for k in bench if k.startswith('controller_') and k.endswith('_us')]
+        ratio = (
+            '1'
+            if key == 'pinocchio_all_terms_us'
+            else _bold(_sig3(bench[key[:-3] + '_ratio']), key == 'control_step_us')
+        )
+        rows.append(
+            [
+                label,
+                _sig3(bench[key]['median']),
+                f'{bench[key]["p99"]:.2g}' if bench[key]['p99'] < 100 else f'{bench[key]["p99"]:.0f}',
+                ratio,
+                BENCH_BEFORE.get(key, ''),
+            ]
+        )
+    laws = [k[len('controller_') : -3] for k in bench if k.startswith('controller_') and k.endswith('_us')]
     if laws:
-        rows.append([f'comparison laws: {" / ".join(laws)}',
-                     ' / '.join(f'{bench[f"controller_{n}_us"]["median"]:.0f}' for n in laws), '',
-                     ' / '.join(_sig3(bench[f'controller_{n}_ratio']) for n in laws), ''])
+        rows.append(
+            [
+                f'comparison laws: {" / ".join(laws)}',
+                ' / '.join(f'{bench[f"controller_{n}_us"]["median"]:.0f}' for n in laws),
+                '',
+                ' / '.join(_sig3(bench[f'controller_{n}_ratio']) for n in laws),
+                '',
+            ]
+        )
     if 'plant_step_us' in bench:
         p = bench['plant_step_us']
-        rows.append([f'`plant_step_us` (10 ms, {bench.get("plant_substeps", "?")} RK4 sub-steps, in contact)',
-                     _sig3(p['median']), f'{p["p99"]:.0f}', f'{bench["plant_step_ratio"]:.0f}',
-                     BENCH_BEFORE['plant_step_us']])
-    return _table(('per step', 'median µs', 'p99 µs', 'ratio to `computeAllTerms`', 'before (start of this work)'),
-                  rows)
+        rows.append(
+            [
+                f'`plant_step_us` (10 ms, {bench.get("plant_substeps", "?")} RK4 sub-steps, in contact)',
+                _sig3(p['median']),
+                f'{p["p99"]:.0f}',
+                f'{bench["plant_step_ratio"]:.0f}',
+                BENCH_BEFORE['plant_step_us'],
+            ]
+        )
+    return _table(
+        ('per step', 'median µs', 'p99 µs', 'ratio to `computeAllTerms`', 'before (start of this work)'), rows
+    )
 
 
 def bench_speed_table(bench: Figures) -> str:
@@ -184,9 +247,15 @@ def bench_speed_table(bench: Figures) -> str:
         rtfs = ' / '.join(_bold(f'{s["lockstep_rtf"]:.2f}', i == 0) for i, s in enumerate(scaling))
         rows.append([f'`lockstep_rtf`, separate processes: {counts} followers', rtfs, BENCH_BEFORE['lockstep_rtf']])
     if 'lockstep_wall_s_per_follower' in bench:
-        rows.append([f'lockstep wall time = {bench["lockstep_wall_s_intercept"]:.2f} s + '
-                     f'{bench["lockstep_wall_s_per_follower"]:.2f} s × followers (linear fit, R² '
-                     f'{bench["lockstep_wall_linear_fit_r2"]:.2f})', '', BENCH_BEFORE['lockstep_fit']])
+        rows.append(
+            [
+                f'lockstep wall time = {bench["lockstep_wall_s_intercept"]:.2f} s + '
+                f'{bench["lockstep_wall_s_per_follower"]:.2f} s × followers (linear fit, R² '
+                f'{bench["lockstep_wall_linear_fit_r2"]:.2f})',
+                '',
+                BENCH_BEFORE['lockstep_fit'],
+            ]
+        )
     return _table(('simulation speed (20 s circle_step)', 'now', 'before'), rows)
 
 
@@ -195,14 +264,21 @@ def _realtime_row(r: Figures, target: bool) -> list[str]:
     label = f'{r["followers"]}' + (', normal priority' if r.get('rt_priority', 0) == 0 else '')
     if 'failed' in r:
         return [label, f'failed: {r["failed"]}', '', '', '', '']
-    jitter = ' / '.join([_ms(r.get('jitter_p50_ms')), _bold(_ms(r.get('jitter_p99_ms')), target),
-                         _ms_max(r.get('jitter_max_ms'))])
-    latency = ' / '.join([_ms(r.get('latency_p50_ms')), _bold(_ms(r.get('latency_p99_ms')), target),
-                          _ms_max(r.get('latency_max_ms'))])
+    jitter = ' / '.join(
+        [_ms(r.get('jitter_p50_ms')), _bold(_ms(r.get('jitter_p99_ms')), target), _ms_max(r.get('jitter_max_ms'))]
+    )
+    latency = ' / '.join(
+        [_ms(r.get('latency_p50_ms')), _bold(_ms(r.get('latency_p99_ms')), target), _ms_max(r.get('latency_max_ms'))]
+    )
     in_stalls = r.get('missed_in_machine_stalls', '–')
-    return [label, jitter, latency, f'{r["missed_cycles"]} ({_bold(str(in_stalls), target)})',
-            f'{r.get("late_commands", "–")} of {r["cycles"]}',
-            f'{r.get("machine_stalls", "–")} ({_ms_max(r.get("machine_stall_max_ms"))} ms)']
+    return [
+        label,
+        jitter,
+        latency,
+        f'{r["missed_cycles"]} ({_bold(str(in_stalls), target)})',
+        f'{r.get("late_commands", "–")} of {r["cycles"]}',
+        f'{r.get("machine_stalls", "–")} ({_ms_max(r.get("machine_stall_max_ms"))} ms)',
+    ]
 
 
 def bench_realtime_table(bench: Figures) -> str:
@@ -211,9 +287,17 @@ def bench_realtime_table(bench: Figures) -> str:
     if not runs:
         raise ValueError('bench: no realtime runs (scripts/bench.py ran with --no-graph or --realtime-seconds 0)')
     target = next((i for i, r in enumerate(runs) if r['followers'] == 1 and r.get('rt_priority', 0) > 0), 0)
-    return _table(('followers', 'jitter p50 / p99 / max ms', 'latency p50 / p99 / max ms', 'missed (in stalls)',
-                   'late commands', 'machine stalls (max)'),
-                  [_realtime_row(r, i == target) for i, r in enumerate(runs)])
+    return _table(
+        (
+            'followers',
+            'jitter p50 / p99 / max ms',
+            'latency p50 / p99 / max ms',
+            'missed (in stalls)',
+            'late commands',
+            'machine stalls (max)',
+        ),
+        [_realtime_row(r, i == target) for i, r in enumerate(runs)],
+    )
 
 
 TABLES: dict[str, tuple[str, Callable[[Figures], str]]] = {
@@ -248,6 +332,7 @@ def replace_blocks(text: str, tables: dict[str, str]) -> str:
     def body(m: re.Match[str]) -> str:
         name = m['name']
         return m[0] if name not in tables else f'{BEGIN.format(name=name)}\n\n{tables[name]}\n{END.format(name=name)}'
+
     return _BLOCK.sub(body, text)
 
 
@@ -259,8 +344,9 @@ def tables_from(inputs: dict[str, Figures]) -> dict[str, str]:
             try:
                 tables[name] = make(inputs[source])
             except (KeyError, TypeError) as exc:
-                raise ValueError(f'{source}: table {name}: missing or malformed figure ({type(exc).__name__}: '
-                                 f'{exc})') from None
+                raise ValueError(
+                    f'{source}: table {name}: missing or malformed figure ({type(exc).__name__}: {exc})'
+                ) from None
     return tables
 
 

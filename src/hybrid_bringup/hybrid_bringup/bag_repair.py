@@ -46,7 +46,7 @@ class McapContent:
 
 def _string(buf: memoryview, pos: int) -> tuple[str, int]:
     (n,) = struct.unpack_from('<I', buf, pos)
-    return bytes(buf[pos + 4:pos + 4 + n]).decode(), pos + 4 + n
+    return bytes(buf[pos + 4 : pos + 4 + n]).decode(), pos + 4 + n
 
 
 def _decompress(data: bytes, compression: str, size: int) -> bytes:
@@ -71,14 +71,14 @@ def _records(buf: memoryview, content: McapContent, top_level: bool) -> int:
         body_start = pos + 9
         if body_start + length > end:
             break  # truncated record: the kill happened while it was written
-        body = buf[body_start:body_start + length]
+        body = buf[body_start : body_start + length]
         try:
             if op == OP_SCHEMA:
                 (sid,) = struct.unpack_from('<H', body, 0)
                 name, p = _string(body, 2)
                 encoding, p = _string(body, p)
                 (n,) = struct.unpack_from('<I', body, p)
-                content.schemas[sid] = (name, encoding, bytes(body[p + 4:p + 4 + n]))
+                content.schemas[sid] = (name, encoding, bytes(body[p + 4 : p + 4 + n]))
             elif op == OP_CHANNEL:
                 cid, sid = struct.unpack_from('<HH', body, 0)
                 topic, p = _string(body, 4)
@@ -91,7 +91,7 @@ def _records(buf: memoryview, content: McapContent, top_level: bool) -> int:
                 _start, _end, size, _crc = struct.unpack_from('<QQQI', body, 0)
                 compression, p = _string(body, 28)
                 (n,) = struct.unpack_from('<Q', body, p)
-                inner = _decompress(bytes(body[p + 8:p + 8 + n]), compression, size)
+                inner = _decompress(bytes(body[p + 8 : p + 8 + n]), compression, size)
                 _records(memoryview(inner), content, top_level=False)
             elif op == OP_FOOTER and top_level:
                 content.complete = True
@@ -108,7 +108,7 @@ def read_mcap(path: Path) -> McapContent:
     if not data.startswith(MAGIC):
         raise BagRepairError(f'{path}: not an MCAP file')
     content = McapContent(bytes_total=len(data))
-    buf = memoryview(data)[len(MAGIC):]
+    buf = memoryview(data)[len(MAGIC) :]
     content.bytes_read = len(MAGIC) + _records(buf, content, top_level=True)
     return content
 
@@ -131,8 +131,10 @@ class SalvageReport:
     damaged_copy: Path
 
     def summary(self) -> str:
-        return (f'{self.messages} messages on {len(self.topics)} topics recovered '
-                f'({self.bytes_discarded} trailing bytes unreadable); the damaged original is in {self.damaged_copy}')
+        return (
+            f'{self.messages} messages on {len(self.topics)} topics recovered '
+            f'({self.bytes_discarded} trailing bytes unreadable); the damaged original is in {self.damaged_copy}'
+        )
 
 
 def salvage_bag(bag: Path) -> SalvageReport:

@@ -55,8 +55,14 @@ class NodeProcess:
 
     def start(self, env: dict[str, str]) -> None:
         self.log = open(self.log_path, 'w')
-        self.process = subprocess.Popen(self.argv, env=env, stdout=self.log, stderr=subprocess.STDOUT,
-                                        stdin=subprocess.DEVNULL, preexec_fn=_die_with_parent)
+        self.process = subprocess.Popen(
+            self.argv,
+            env=env,
+            stdout=self.log,
+            stderr=subprocess.STDOUT,
+            stdin=subprocess.DEVNULL,
+            preexec_fn=_die_with_parent,
+        )
 
     @property
     def pid(self) -> int | None:
@@ -132,41 +138,106 @@ def follower_namespaces(count: int) -> list[str]:
     return ['follower'] if count == 1 else [f'follower_{i + 1}' for i in range(count)]
 
 
-def graph_processes(scenario_file: Path, scenario: Scenario, out_dir: Path, mode: str, followers: list[str],
-                    info: dict[str, Any]) -> list[NodeProcess]:
+def graph_processes(
+    scenario_file: Path, scenario: Scenario, out_dir: Path, mode: str, followers: list[str], info: dict[str, Any]
+) -> list[NodeProcess]:
     logs = out_dir / 'logs'
     logs.mkdir(parents=True, exist_ok=True)
     sf = str(scenario_file)
     plants = ['leader', *followers]
-    procs = [NodeProcess('recorder', [sys.executable, '-m', 'hybrid_bringup.recorder', str(out_dir / 'bag'),
-                                      '--followers', *followers, '--clock-mode', mode, '--info', json.dumps(info)],
-                         logs / 'recorder.log')]
+    procs = [
+        NodeProcess(
+            'recorder',
+            [
+                sys.executable,
+                '-m',
+                'hybrid_bringup.recorder',
+                str(out_dir / 'bag'),
+                '--followers',
+                *followers,
+                '--clock-mode',
+                mode,
+                '--info',
+                json.dumps(info),
+            ],
+            logs / 'recorder.log',
+        )
+    ]
     rt_steps = scenario.steps if mode == 'realtime' else 0
-    procs.append(NodeProcess('leader_plant', _ros('arm_sim.plant_node', 'leader',
-                                                  {'scenario_file': sf, 'arm': 'leader', 'clock_mode': mode,
-                                                   'steps': rt_steps}),
-                             logs / 'leader_plant.log'))
-    procs.append(NodeProcess('leader_controller', _ros('hybrid_leader.leader_node', 'leader',
-                                                       {'scenario_file': sf, 'clock_mode': mode}),
-                             logs / 'leader_controller.log'))
+    procs.append(
+        NodeProcess(
+            'leader_plant',
+            _ros(
+                'arm_sim.plant_node',
+                'leader',
+                {'scenario_file': sf, 'arm': 'leader', 'clock_mode': mode, 'steps': rt_steps},
+            ),
+            logs / 'leader_plant.log',
+        )
+    )
+    procs.append(
+        NodeProcess(
+            'leader_controller',
+            _ros('hybrid_leader.leader_node', 'leader', {'scenario_file': sf, 'clock_mode': mode}),
+            logs / 'leader_controller.log',
+        )
+    )
     for ns in followers:
-        procs.append(NodeProcess(f'{ns}_plant', _ros('arm_sim.plant_node', ns,
-                                                     {'scenario_file': sf, 'arm': 'follower', 'clock_mode': mode,
-                                                      'joint_name_prefix': f'{ns}_joint_', 'steps': rt_steps}),
-                                 logs / f'{ns}_plant.log'))
-        procs.append(NodeProcess(f'{ns}_sensor', _ros('wall_sensor.sensor_node', ns,
-                                                      {'scenario_file': sf, 'clock_mode': mode}),
-                                 logs / f'{ns}_sensor.log'))
-        procs.append(NodeProcess(f'{ns}_controller', _ros('hybrid_follower.follower_node', ns,
-                                                          {'scenario_file': sf, 'follower_namespace': ns,
-                                                           'leader_namespace': 'leader', 'clock_mode': mode}),
-                                 logs / f'{ns}_controller.log'))
+        procs.append(
+            NodeProcess(
+                f'{ns}_plant',
+                _ros(
+                    'arm_sim.plant_node',
+                    ns,
+                    {
+                        'scenario_file': sf,
+                        'arm': 'follower',
+                        'clock_mode': mode,
+                        'joint_name_prefix': f'{ns}_joint_',
+                        'steps': rt_steps,
+                    },
+                ),
+                logs / f'{ns}_plant.log',
+            )
+        )
+        procs.append(
+            NodeProcess(
+                f'{ns}_sensor',
+                _ros('wall_sensor.sensor_node', ns, {'scenario_file': sf, 'clock_mode': mode}),
+                logs / f'{ns}_sensor.log',
+            )
+        )
+        procs.append(
+            NodeProcess(
+                f'{ns}_controller',
+                _ros(
+                    'hybrid_follower.follower_node',
+                    ns,
+                    {'scenario_file': sf, 'follower_namespace': ns, 'leader_namespace': 'leader', 'clock_mode': mode},
+                ),
+                logs / f'{ns}_controller.log',
+            )
+        )
     # The coordinator waits for every reader the graph specification lists (the recorder included);
     # in realtime it only sends the common start signal t_0 once everything is matched.
-    procs.append(NodeProcess('lockstep_clock', _ros('arm_sim.clock_node', None, {
-        'period': scenario.control_period, 'steps': scenario.steps, 'plants': plants, 'leader': 'leader',
-        'recorder': True, 'start_only': mode == 'realtime'}),
-        logs / 'lockstep_clock.log'))
+    procs.append(
+        NodeProcess(
+            'lockstep_clock',
+            _ros(
+                'arm_sim.clock_node',
+                None,
+                {
+                    'period': scenario.control_period,
+                    'steps': scenario.steps,
+                    'plants': plants,
+                    'leader': 'leader',
+                    'recorder': True,
+                    'start_only': mode == 'realtime',
+                },
+            ),
+            logs / 'lockstep_clock.log',
+        )
+    )
     return procs
 
 
@@ -207,13 +278,17 @@ class GraphRun:
                     done.add(p.name)
                     continue
                 self.failed_node = p.name
-                raise GraphRunError(f'node {p.name} {p.how_it_ended()} before the run finished (pid {p.pid}, '
-                                    f'log {p.log_path}):\n{p.tail()}')
+                raise GraphRunError(
+                    f'node {p.name} {p.how_it_ended()} before the run finished (pid {p.pid}, '
+                    f'log {p.log_path}):\n{p.tail()}'
+                )
             if done == finishers:
                 return
             if time.monotonic() - t0 > timeout:
-                raise GraphRunError(f'run timed out after {timeout:.0f} s ({sorted(finishers - done)} did not '
-                                    'finish); see the logs/ folder')
+                raise GraphRunError(
+                    f'run timed out after {timeout:.0f} s ({sorted(finishers - done)} did not '
+                    'finish); see the logs/ folder'
+                )
             time.sleep(POLL_S)
 
     failed_node: str | None = None
@@ -274,8 +349,15 @@ class GraphRun:
         return note
 
 
-def record_graph(scenario: Scenario, out_dir: Path, mode: str = 'lockstep', followers: int = 1,
-                 domain_id: int | None = None, timeout: float | None = None, rt_priority: int = 0) -> GraphRecording:
+def record_graph(
+    scenario: Scenario,
+    out_dir: Path,
+    mode: str = 'lockstep',
+    followers: int = 1,
+    domain_id: int | None = None,
+    timeout: float | None = None,
+    rt_priority: int = 0,
+) -> GraphRecording:
     """Run ``scenario`` through the node graph and record the bag into ``out_dir/bag``.
 
     Raises :class:`GraphRunError` (naming the node or step that failed, and what the bag holds) unless
@@ -299,19 +381,26 @@ def record_graph(scenario: Scenario, out_dir: Path, mode: str = 'lockstep', foll
     return GraphRecording(out_dir / 'bag', namespaces, mode, wall)
 
 
-def _prepare_run(scenario: Scenario, out_dir: Path, mode: str, namespaces: list[str], domain_id: int | None,
-                 rt_priority: int) -> GraphRun:
+def _prepare_run(
+    scenario: Scenario, out_dir: Path, mode: str, namespaces: list[str], domain_id: int | None, rt_priority: int
+) -> GraphRun:
     """The output folder with the scenario file, the isolated environment and the processes (not started)."""
     out_dir.mkdir(parents=True, exist_ok=True)
     scenario_file = out_dir / 'scenario.yaml'
     scenario_file.write_text(yaml.safe_dump(scenario.source, sort_keys=False))
     env = isolated_env(domain_id)
     env[RT_PRIORITY_ENV] = str(rt_priority if mode == 'realtime' else 0)
-    print(f'ROS_DOMAIN_ID={env["ROS_DOMAIN_ID"]} ROS_AUTOMATIC_DISCOVERY_RANGE={env["ROS_AUTOMATIC_DISCOVERY_RANGE"]}'
-          f' (echo topics from another shell with the same two variables)', flush=True)
+    print(
+        f'ROS_DOMAIN_ID={env["ROS_DOMAIN_ID"]} ROS_AUTOMATIC_DISCOVERY_RANGE={env["ROS_AUTOMATIC_DISCOVERY_RANGE"]}'
+        f' (echo topics from another shell with the same two variables)',
+        flush=True,
+    )
     info = {'scenario': scenario.name, 'mode': mode, 'followers': namespaces, 'domain_id': int(env['ROS_DOMAIN_ID'])}
-    return GraphRun(graph_processes(scenario_file, scenario, out_dir, mode, namespaces, info), env,
-                    pid_file=out_dir / 'logs' / 'pids.json')
+    return GraphRun(
+        graph_processes(scenario_file, scenario, out_dir, mode, namespaces, info),
+        env,
+        pid_file=out_dir / 'logs' / 'pids.json',
+    )
 
 
 def _supervise(run: GraphRun, finishers: set[str], timeout: float) -> tuple[str | None, float, dict[str, int | None]]:
@@ -325,6 +414,7 @@ def _supervise(run: GraphRun, finishers: set[str], timeout: float) -> tuple[str 
     def on_signal(signum: int, _frame: Any) -> None:
         interrupted.append(signum)
         raise KeyboardInterrupt
+
     previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     t0 = time.perf_counter()
     failure: str | None = None

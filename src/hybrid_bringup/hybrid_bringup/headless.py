@@ -28,10 +28,12 @@ __all__ = ['TIMESERIES_COLUMNS', 'HeadlessSimulation', 'InitialStates', 'initial
 
 TIMESERIES_COLUMNS: tuple[str, ...] = (
     ('t',)
-    + tuple(f'q{i}' for i in range(1, 7)) + tuple(f'qd{i}' for i in range(1, 7))
+    + tuple(f'q{i}' for i in range(1, 7))
+    + tuple(f'qd{i}' for i in range(1, 7))
     + tuple(f'tau{i}' for i in range(1, 7))
     + ('x', 'y', 'z', 'phi', 'theta', 'psi')
-    + tuple(f'ql{i}' for i in range(1, 7)) + tuple(f'qdl{i}' for i in range(1, 7))
+    + tuple(f'ql{i}' for i in range(1, 7))
+    + tuple(f'qdl{i}' for i in range(1, 7))
     + tuple(f'qddl{i}' for i in range(1, 7))
     + ('xl', 'yl', 'zl', 'phil', 'thetal', 'psil')
     + ('fx', 'fy', 'fz', 'mx', 'my', 'mz')
@@ -42,8 +44,9 @@ TIMESERIES_COLUMNS: tuple[str, ...] = (
 class HeadlessSimulation:
     """Leader plant + leader controller, follower plant + wall + sensor + hybrid controller."""
 
-    def __init__(self, scenario: Scenario, *, controller_model: ArmModel | None = None,
-                 leader_acceleration: str = 'measured') -> None:
+    def __init__(
+        self, scenario: Scenario, *, controller_model: ArmModel | None = None, leader_acceleration: str = 'measured'
+    ) -> None:
         """``controller_model``: the follower controller's own model when it differs from the plant's
         (model-mismatch studies; default: the plant's). ``leader_acceleration``: 'measured' (q̈_l under
         the applied torque, default) or 'estimated' (backward difference (q̇_l,k - q̇_l,k-1) / T, zero at
@@ -86,8 +89,7 @@ class HeadlessSimulation:
             result = self.controller.compute(q, qd, leader, wrench_sensor, f_d, wrench_frame='sensor')
             tau, clipped = saturate(result.torque, self.limits)
             self.saturated_steps += clipped
-            out[k] = np.concatenate([[t], q, qd, tau, result.pose, ql, qdl, qddl, leader.pose,
-                                     result.force, f_d])
+            out[k] = np.concatenate([[t], q, qd, tau, result.pose, ql, qdl, qddl, leader.pose, result.force, f_d])
             lp.step(tau_l, period)
             fp.step(tau, period)
         return out

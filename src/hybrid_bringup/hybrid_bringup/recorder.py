@@ -46,20 +46,21 @@ FLUSH_PERIOD_S = 0.2  # close the MCAP chunk and flush to the OS this often (bou
 EXIT_WRITE_ERROR = 2
 
 
-def graph_topics(followers: list[str], leader: str = 'leader',
-                 clock_mode: str = 'lockstep') -> dict[str, tuple[str, QoSProfile]]:
+def graph_topics(
+    followers: list[str], leader: str = 'leader', clock_mode: str = 'lockstep'
+) -> dict[str, tuple[str, QoSProfile]]:
     """Topic -> (ROS type, QoS with which the recorder reads it) of every topic the graph specification
     (:mod:`hybrid_common.graph`) lists the recorder as a reader of, ``/clock`` included."""
     topics = specified_topics(leader, followers, GraphOptions(clock_mode=clock_mode))
-    return {name: (t.spec.type_name, t.spec.reader_profile(RECORDER)) for name, t in topics.items()
-            if RECORDER in t.readers}
+    return {
+        name: (t.spec.type_name, t.spec.reader_profile(RECORDER)) for name, t in topics.items() if RECORDER in t.readers
+    }
 
 
 def optional_topics(followers: list[str], leader: str = 'leader', clock_mode: str = 'lockstep') -> set[str]:
     """The recorded topics whose writer the recorder does not wait for (operator input, loop timing)."""
     topics = specified_topics(leader, followers, GraphOptions(clock_mode=clock_mode))
-    return {name for name, t in topics.items()
-            if RECORDER in t.readers and t.spec.reader(RECORDER).optional}
+    return {name for name, t in topics.items() if RECORDER in t.readers and t.spec.reader(RECORDER).optional}
 
 
 def _ros_class(type_name: str):
@@ -74,8 +75,13 @@ class BagRecorder(Node):
     ``optional_topics``: those whose writer it does not wait for before it subscribes to ``/clock``.
     """
 
-    def __init__(self, bag_path: Path, topics: dict[str, tuple[str, QoSProfile]],
-                 optional_topics: Collection[str] = frozenset(), **kwargs: Any) -> None:
+    def __init__(
+        self,
+        bag_path: Path,
+        topics: dict[str, tuple[str, QoSProfile]],
+        optional_topics: Collection[str] = frozenset(),
+        **kwargs: Any,
+    ) -> None:
         super().__init__('bag_recorder', **kwargs)
         topics = {**topics}
         topics.setdefault(CLOCK.name, (CLOCK.type_name, CLOCK.reader_profile(RECORDER)))
@@ -93,8 +99,9 @@ class BagRecorder(Node):
             if topic == CLOCK.name:
                 self._clock_args = (conn, type_name, qos)
                 continue
-            self._subs.append(self.create_subscription(_ros_class(type_name), topic, self._writer_cb(topic, conn),
-                                                       qos, raw=True))
+            self._subs.append(
+                self.create_subscription(_ros_class(type_name), topic, self._writer_cb(topic, conn), qos, raw=True)
+            )
         self._clock_sub: Subscription | None = None
         self._ready_timer = self.create_timer(0.05, self._check_ready)
         self._flush_timer = self.create_timer(FLUSH_PERIOD_S, self.flush)
@@ -109,6 +116,7 @@ class BagRecorder(Node):
                 self._fail(exc)
                 return
             self.counts[topic] += 1
+
         return cb
 
     def _fail(self, exc: OSError) -> None:
@@ -140,8 +148,9 @@ class BagRecorder(Node):
                 self._pending.discard(sub.topic_name)
         if not self._pending and self._clock_sub is None:
             conn, type_name, qos = self._clock_args
-            self._clock_sub = self.create_subscription(_ros_class(type_name), CLOCK.name,
-                                                       self._writer_cb(CLOCK.name, conn), qos, raw=True)
+            self._clock_sub = self.create_subscription(
+                _ros_class(type_name), CLOCK.name, self._writer_cb(CLOCK.name, conn), qos, raw=True
+            )
             self._ready_timer.cancel()
             self.get_logger().info('recorder ready: every data topic matched')
 
@@ -167,8 +176,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument('--followers', nargs='+', default=['follower'])
     p.add_argument('--leader', default='leader')
     p.add_argument('--info', default='{}', help='JSON written to run_info.json beside the bag')
-    p.add_argument('--clock-mode', choices=CLOCK_MODES, default='lockstep',
-                   help="the graph's clock mode (realtime: the nodes' loop timing is recorded too)")
+    p.add_argument(
+        '--clock-mode',
+        choices=CLOCK_MODES,
+        default='lockstep',
+        help="the graph's clock mode (realtime: the nodes' loop timing is recorded too)",
+    )
     args, ros_args = p.parse_known_args(argv)
     stop = init_rclpy(ros_args)
     topics = graph_topics(args.followers, args.leader, args.clock_mode)

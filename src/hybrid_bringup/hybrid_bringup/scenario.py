@@ -39,8 +39,16 @@ from hybrid_follower.follower_setup import FollowerSpec
 from hybrid_leader.tracking import TrackingGains
 from wall_sensor.sensor import SensorConfig
 
-_TOP_REQUIRED = {'duration_s', 'control_period_s', 'robot_file', 'initial_pose', 'initial_guess',
-                 'leader', 'follower', 'wall'}
+_TOP_REQUIRED = {
+    'duration_s',
+    'control_period_s',
+    'robot_file',
+    'initial_pose',
+    'initial_guess',
+    'leader',
+    'follower',
+    'wall',
+}
 _TOP_OPTIONAL = {'name', 'description', 'thesis_figure', 'extends', 'sensor', 'plant', 'note'}
 
 
@@ -93,8 +101,13 @@ def _leader_from_dict(data: object, key: str = 'leader') -> LeaderSpec:
     data = as_mapping(data, key)
     check_keys(data, key, {'trajectory', 'gains', 'initial_guess'}, {'start', 'transform'})
     start = LeaderStart.from_dict(data, key)
-    return LeaderSpec(start.trajectory, TrackingGains.from_dict(data['gains'], f'{key}.gains'),
-                      start.initial_guess, start.start_on_trajectory, start.transform)
+    return LeaderSpec(
+        start.trajectory,
+        TrackingGains.from_dict(data['gains'], f'{key}.gains'),
+        start.initial_guess,
+        start.start_on_trajectory,
+        start.transform,
+    )
 
 
 def load_scenario(name_or_path: str | Path) -> Scenario:

@@ -23,7 +23,11 @@ class ConfigError(ValueError):
 
 
 _BINOPS: dict[type[ast.operator], Callable[[float, float], float]] = {
-    ast.Add: operator.add, ast.Sub: operator.sub, ast.Mult: operator.mul, ast.Div: operator.truediv}
+    ast.Add: operator.add,
+    ast.Sub: operator.sub,
+    ast.Mult: operator.mul,
+    ast.Div: operator.truediv,
+}
 _UNARY: dict[type[ast.unaryop], Callable[[float], float]] = {ast.USub: operator.neg, ast.UAdd: operator.pos}
 
 
@@ -70,7 +74,7 @@ def as_float(value: Any, key: str) -> float:
 def as_positive(value: Any, key: str, allow_zero: bool = False) -> float:
     out = as_float(value, key)
     if out < 0 or (out == 0 and not allow_zero):
-        raise ConfigError(f"{key}: expected a {'non-negative' if allow_zero else 'positive'} number, got {value!r}")
+        raise ConfigError(f'{key}: expected a {"non-negative" if allow_zero else "positive"} number, got {value!r}')
     return out
 
 
@@ -106,8 +110,9 @@ def _key_name(k: Any) -> str:
     return k if isinstance(k, str) and k and k.isprintable() and k.strip() == k else repr(k)
 
 
-def check_keys(section: Mapping[str, Any], key: str, required: AbstractSet[str],
-               optional: AbstractSet[str] = frozenset()) -> None:
+def check_keys(
+    section: Mapping[str, Any], key: str, required: AbstractSet[str], optional: AbstractSet[str] = frozenset()
+) -> None:
     """Refuse unknown keys (typos must not be silently ignored) and name missing ones."""
     missing = sorted(required - set(section), key=str)
     if missing:
@@ -152,8 +157,11 @@ def deep_merge(base: Mapping[str, Any], override: Mapping[str, Any]) -> dict[str
     out = dict(base)
     for k, v in override.items():
         base_v = out.get(k)
-        if (isinstance(v, Mapping) and isinstance(base_v, Mapping)
-                and ('type' not in v or v.get('type') == base_v.get('type'))):
+        if (
+            isinstance(v, Mapping)
+            and isinstance(base_v, Mapping)
+            and ('type' not in v or v.get('type') == base_v.get('type'))
+        ):
             out[k] = deep_merge(out[k], v)
         else:
             out[k] = v

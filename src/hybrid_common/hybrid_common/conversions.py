@@ -19,8 +19,13 @@ def float_array(values: np.ndarray | Sequence[float]) -> array.array:
     return array.array('d', np.ascontiguousarray(values, dtype=np.float64).tobytes())
 
 
-def joint_state(stamp: Time, names: Sequence[str], position: np.ndarray | None = None,
-                velocity: np.ndarray | None = None, effort: np.ndarray | None = None) -> JointState:
+def joint_state(
+    stamp: Time,
+    names: Sequence[str],
+    position: np.ndarray | None = None,
+    velocity: np.ndarray | None = None,
+    effort: np.ndarray | None = None,
+) -> JointState:
     """A new JointState (a node that publishes every step reuses one: :class:`JointStateWriter`)."""
     return JointStateWriter(names).fill(stamp, position, velocity, effort)
 
@@ -36,8 +41,13 @@ class JointStateWriter:
         self.msg = JointState()
         self.msg.name = list(names)
 
-    def fill(self, stamp: Time, position: np.ndarray | None = None, velocity: np.ndarray | None = None,
-             effort: np.ndarray | None = None) -> JointState:
+    def fill(
+        self,
+        stamp: Time,
+        position: np.ndarray | None = None,
+        velocity: np.ndarray | None = None,
+        effort: np.ndarray | None = None,
+    ) -> JointState:
         msg = self.msg
         msg.header.stamp = stamp
         msg.position = float_array(position) if position is not None else array.array('d')
@@ -52,8 +62,9 @@ def check_names(msg: JointState, names: Sequence[str]) -> None:
         raise MessageError('names', f'joint names {list(msg.name)} differ from the expected {list(names)}')
 
 
-def joint_state_vectors(msg: JointState, names: Sequence[str], fields: Sequence[str],
-                        what: str = 'joint_states') -> list[np.ndarray]:
+def joint_state_vectors(
+    msg: JointState, names: Sequence[str], fields: Sequence[str], what: str = 'joint_states'
+) -> list[np.ndarray]:
     """The requested fields of a JointState, validated and reordered by joint name (see ``validation``)."""
     out = validation.joint_vectors(msg.name, {f: getattr(msg, f) for f in fields}, names, what)
     return [out[f] for f in fields]

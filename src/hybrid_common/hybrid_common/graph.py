@@ -71,8 +71,9 @@ class GraphOptions:
         if self.clock_mode not in CLOCK_MODES:
             raise ValueError(f'clock_mode: expected one of {list(CLOCK_MODES)}, got {self.clock_mode!r}')
         if self.leader_acceleration not in ACCELERATION_SOURCES:
-            raise ValueError(f'leader_acceleration: expected one of {list(ACCELERATION_SOURCES)}, '
-                             f'got {self.leader_acceleration!r}')
+            raise ValueError(
+                f'leader_acceleration: expected one of {list(ACCELERATION_SOURCES)}, got {self.leader_acceleration!r}'
+            )
 
 
 @dataclass(frozen=True)
@@ -83,8 +84,9 @@ class Condition:
     leader_acceleration: str | None = None
 
     def holds(self, options: GraphOptions) -> bool:
-        return ((self.clock_mode is None or self.clock_mode == options.clock_mode)
-                and (self.leader_acceleration is None or self.leader_acceleration == options.leader_acceleration))
+        return (self.clock_mode is None or self.clock_mode == options.clock_mode) and (
+            self.leader_acceleration is None or self.leader_acceleration == options.leader_acceleration
+        )
 
 
 ALWAYS = Condition()
@@ -193,8 +195,15 @@ class TopicSpec:
         return profile
 
 
-def _data(name: str, msg_type: type, qos: str, publisher: str, readers: tuple[Reader, ...], doc: str,
-          arms: tuple[str, ...] = ARM_KINDS) -> TopicSpec:
+def _data(
+    name: str,
+    msg_type: type,
+    qos: str,
+    publisher: str,
+    readers: tuple[Reader, ...],
+    doc: str,
+    arms: tuple[str, ...] = ARM_KINDS,
+) -> TopicSpec:
     """A topic of the lockstep data path."""
     return TopicSpec(name, msg_type, qos, publisher, readers, doc, arms=arms, loop=True)
 
@@ -205,43 +214,113 @@ def _status(name: str, msg_type: type, doc: str) -> TopicSpec:
 
 
 def _loop_timing(name: str, publisher: str) -> TopicSpec:
-    return TopicSpec(name, Float64MultiArray, 'STATUS_QOS', publisher, (Reader(RECORDER, optional=True),),
-                     "realtime: the node's own loop timing rows (hybrid_common.loop_timing), about once a second",
-                     arms=ARM_ROLES[publisher], when=REALTIME_ONLY)
+    return TopicSpec(
+        name,
+        Float64MultiArray,
+        'STATUS_QOS',
+        publisher,
+        (Reader(RECORDER, optional=True),),
+        "realtime: the node's own loop timing rows (hybrid_common.loop_timing), about once a second",
+        arms=ARM_ROLES[publisher],
+        when=REALTIME_ONLY,
+    )
 
 
-JOINT_STATES = _data('joint_states', JointState, 'STATE_QOS', PLANT, (
-    Reader(CONTROLLER),  # the arm's own controller
-    Reader(CONTROLLER, of_arm=LEADER, on_arms=(FOLLOWER,)),  # every follower controller: q_l, q̇_l
-    Reader(SENSOR, of_arm=FOLLOWER),  # the follower's wrist sensor
-    Reader(RECORDER)), 'q, q̇, effort = torque being applied; stamp = sim time t_k of the state')
-JOINT_STATE_FULL = _data('joint_state_full', JointTrajectory, 'STATE_QOS', PLANT, (
-    Reader(CONTROLLER, of_arm=LEADER, on_arms=(FOLLOWER,), when=MEASURED_ACCELERATION_ONLY),  # measured q̈_l
-    Reader(RECORDER)), 'one point: q, q̇, measured q̈, effort; stamp t_k')
-JOINT_COMMAND = _data('joint_command', JointState, 'COMMAND_QOS', CONTROLLER, (
-    Reader(PLANT), Reader(COORDINATOR), Reader(RECORDER)), 'effort = τ for the state stamped t_k; stamp t_k')
-WRENCH = _data('wrench', WrenchStamped, 'SENSOR_QOS', SENSOR, (Reader(CONTROLLER), Reader(RECORDER)),
-               'wrench on the sensor, sensor frame; stamp = the state measured', arms=(FOLLOWER,))
-TARGET_WRENCH = TopicSpec('target_wrench', WrenchStamped, 'TARGET_QOS', OPERATOR, (
-    Reader(CONTROLLER), Reader(RECORDER, optional=True)),
-    "optional runtime override of F_d's force part, world frame; all-NaN force clears it", arms=(FOLLOWER,))
+JOINT_STATES = _data(
+    'joint_states',
+    JointState,
+    'STATE_QOS',
+    PLANT,
+    (
+        Reader(CONTROLLER),  # the arm's own controller
+        Reader(CONTROLLER, of_arm=LEADER, on_arms=(FOLLOWER,)),  # every follower controller: q_l, q̇_l
+        Reader(SENSOR, of_arm=FOLLOWER),  # the follower's wrist sensor
+        Reader(RECORDER),
+    ),
+    'q, q̇, effort = torque being applied; stamp = sim time t_k of the state',
+)
+JOINT_STATE_FULL = _data(
+    'joint_state_full',
+    JointTrajectory,
+    'STATE_QOS',
+    PLANT,
+    (
+        Reader(CONTROLLER, of_arm=LEADER, on_arms=(FOLLOWER,), when=MEASURED_ACCELERATION_ONLY),  # measured q̈_l
+        Reader(RECORDER),
+    ),
+    'one point: q, q̇, measured q̈, effort; stamp t_k',
+)
+JOINT_COMMAND = _data(
+    'joint_command',
+    JointState,
+    'COMMAND_QOS',
+    CONTROLLER,
+    (Reader(PLANT), Reader(COORDINATOR), Reader(RECORDER)),
+    'effort = τ for the state stamped t_k; stamp t_k',
+)
+WRENCH = _data(
+    'wrench',
+    WrenchStamped,
+    'SENSOR_QOS',
+    SENSOR,
+    (Reader(CONTROLLER), Reader(RECORDER)),
+    'wrench on the sensor, sensor frame; stamp = the state measured',
+    arms=(FOLLOWER,),
+)
+TARGET_WRENCH = TopicSpec(
+    'target_wrench',
+    WrenchStamped,
+    'TARGET_QOS',
+    OPERATOR,
+    (Reader(CONTROLLER), Reader(RECORDER, optional=True)),
+    "optional runtime override of F_d's force part, world frame; all-NaN force clears it",
+    arms=(FOLLOWER,),
+)
 FORCE = _status('force', WrenchStamped, 'F: measured wrench applied to the environment, world frame; stamp t_k')
 FORCE_DESIRED = _status('force_desired', WrenchStamped, 'F_d used at step k (after override, hold, force limit)')
 FORCE_ERROR = _status('force_error', WrenchStamped, 'F_e = F_d - F (4.22)')
 POSE_ERROR = _status('pose_error', TwistStamped, 'X_e = X_l - X (4.21): linear = position, angular = [φ, θ, ψ]')
-VELOCITY_ERROR = _status('velocity_error', TwistStamped,
-                         'Ẋ_e = Ẋ_l - Ẋ (4.23): linear = ṗ, angular = Euler rates [φ̇, θ̇, ψ̇]')
-DIAGNOSTICS = TopicSpec('/diagnostics', DiagnosticArray, 'STATUS_QOS', CONTROLLER, (Reader(RECORDER),),
-                        "each follower controller's mode, flags, counters and input ages", arms=(FOLLOWER,))
-CLOCK = TopicSpec('/clock', Clock, 'CLOCK_QOS', COORDINATOR, (
-    Reader(PLANT, on_arms=ARM_KINDS, qos='CLOCK_READER_QOS'), Reader(RECORDER)), 'sim time t_k, the single source')
+VELOCITY_ERROR = _status(
+    'velocity_error', TwistStamped, 'Ẋ_e = Ẋ_l - Ẋ (4.23): linear = ṗ, angular = Euler rates [φ̇, θ̇, ψ̇]'
+)
+DIAGNOSTICS = TopicSpec(
+    '/diagnostics',
+    DiagnosticArray,
+    'STATUS_QOS',
+    CONTROLLER,
+    (Reader(RECORDER),),
+    "each follower controller's mode, flags, counters and input ages",
+    arms=(FOLLOWER,),
+)
+CLOCK = TopicSpec(
+    '/clock',
+    Clock,
+    'CLOCK_QOS',
+    COORDINATOR,
+    (Reader(PLANT, on_arms=ARM_KINDS, qos='CLOCK_READER_QOS'), Reader(RECORDER)),
+    'sim time t_k, the single source',
+)
 PLANT_LOOP_TIMING = _loop_timing('plant_loop_timing', PLANT)
 CONTROLLER_LOOP_TIMING = _loop_timing('controller_loop_timing', CONTROLLER)
 SENSOR_LOOP_TIMING = _loop_timing('sensor_loop_timing', SENSOR)
 
 TOPICS: tuple[TopicSpec, ...] = (
-    CLOCK, JOINT_STATES, JOINT_STATE_FULL, JOINT_COMMAND, WRENCH, TARGET_WRENCH, FORCE, FORCE_DESIRED, FORCE_ERROR,
-    POSE_ERROR, VELOCITY_ERROR, DIAGNOSTICS, PLANT_LOOP_TIMING, CONTROLLER_LOOP_TIMING, SENSOR_LOOP_TIMING)
+    CLOCK,
+    JOINT_STATES,
+    JOINT_STATE_FULL,
+    JOINT_COMMAND,
+    WRENCH,
+    TARGET_WRENCH,
+    FORCE,
+    FORCE_DESIRED,
+    FORCE_ERROR,
+    POSE_ERROR,
+    VELOCITY_ERROR,
+    DIAGNOSTICS,
+    PLANT_LOOP_TIMING,
+    CONTROLLER_LOOP_TIMING,
+    SENSOR_LOOP_TIMING,
+)
 """Every topic of the graph."""
 
 STATUS_TOPICS: tuple[TopicSpec, ...] = (FORCE, FORCE_DESIRED, FORCE_ERROR, POSE_ERROR, VELOCITY_ERROR)
@@ -265,8 +344,9 @@ def node_id(role: str, namespace: str | None = None) -> str:
     return f'/{namespace.strip("/")}/{role}' if role in ARM_ROLES and namespace is not None else role
 
 
-def _readers(spec: TopicSpec, kind: str | None, namespace: str | None, arms: dict[str, list[str]],
-             options: GraphOptions) -> list[str]:
+def _readers(
+    spec: TopicSpec, kind: str | None, namespace: str | None, arms: dict[str, list[str]], options: GraphOptions
+) -> list[str]:
     out = []
     for r in spec.readers:
         if not r.reads(kind) or not r.when.holds(options) or (r.role == RECORDER and not options.recorder):
@@ -280,8 +360,9 @@ def _readers(spec: TopicSpec, kind: str | None, namespace: str | None, arms: dic
     return out
 
 
-def graph_topics(leader: str, followers: Sequence[str],
-                 options: GraphOptions = GraphOptions()) -> dict[str, GraphTopic]:
+def graph_topics(
+    leader: str, followers: Sequence[str], options: GraphOptions = GraphOptions()
+) -> dict[str, GraphTopic]:
     """Every topic of one leader and the given follower namespaces, by absolute name, in :data:`TOPICS` order."""
     arms = {LEADER: [leader.strip('/')], FOLLOWER: [f.strip('/') for f in followers]}
     out: dict[str, GraphTopic] = {}

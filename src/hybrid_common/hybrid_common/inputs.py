@@ -52,8 +52,9 @@ class DropCounter:
         last = self._logged.get(reason)
         if last is None or now - last >= self.throttle_s:
             self._logged[reason] = now
-            self.logger.warning(f'dropped [{reason}] ({self.by_reason[reason]} for this reason, '
-                                f'{self.total} in all): {detail}')
+            self.logger.warning(
+                f'dropped [{reason}] ({self.by_reason[reason]} for this reason, {self.total} in all): {detail}'
+            )
 
     def exc(self, exc: MessageError) -> None:
         self(exc.reason, str(exc))
@@ -78,8 +79,14 @@ class StateInput:
 
     def accept(self, msg: JointState) -> tuple[int, np.ndarray, np.ndarray] | None:
         try:
-            k = step_of(stamp_to_ns(msg.header.stamp), self.period_ns, 'joint_states', last=self.last_k,
-                        reference=self._reference.current(time.monotonic_ns()), max_lead=MAX_LEAD_PERIODS)
+            k = step_of(
+                stamp_to_ns(msg.header.stamp),
+                self.period_ns,
+                'joint_states',
+                last=self.last_k,
+                reference=self._reference.current(time.monotonic_ns()),
+                max_lead=MAX_LEAD_PERIODS,
+            )
             q, qd = joint_state_vectors(msg, self.joint_names, ('position', 'velocity'))
         except MessageError as exc:
             self._drops.exc(exc)

@@ -47,8 +47,10 @@ def layout_label(fields: tuple[str, ...]) -> str:
 def fields_from_label(label: str) -> tuple[str, ...]:
     fields = tuple(label.split('|'))
     if fields not in (PLANT_FIELDS, CONTROLLER_FIELDS):
-        raise ValueError(f'loop_timing: unknown column layout {label!r} (expected {layout_label(PLANT_FIELDS)!r} '
-                         f'or {layout_label(CONTROLLER_FIELDS)!r})')
+        raise ValueError(
+            f'loop_timing: unknown column layout {label!r} (expected {layout_label(PLANT_FIELDS)!r} '
+            f'or {layout_label(CONTROLLER_FIELDS)!r})'
+        )
     return fields
 
 
@@ -107,17 +109,24 @@ def summarize(rows: np.ndarray, fields: tuple[str, ...], period: float) -> LoopT
     periods = rows[:, col['period_s']]
     periods = periods[np.isfinite(periods)]
     jitter = np.abs(periods - period)
-    out: dict[str, Any] = dict(cycles=int(rows.shape[0]), missed_cycles=int(np.sum(periods > MISSED_FACTOR * period)),
-               jitter_p50_ms=_pct(jitter, 50), jitter_p99_ms=_pct(jitter, 99),
-               jitter_max_ms=float(jitter.max()) * 1e3 if jitter.size else math.nan)
+    out: dict[str, Any] = dict(
+        cycles=int(rows.shape[0]),
+        missed_cycles=int(np.sum(periods > MISSED_FACTOR * period)),
+        jitter_p50_ms=_pct(jitter, 50),
+        jitter_p99_ms=_pct(jitter, 99),
+        jitter_max_ms=float(jitter.max()) * 1e3 if jitter.size else math.nan,
+    )
     if fields == PLANT_FIELDS:
         latency = rows[1:, col['command_latency_s']]  # the first state is answered before the loop runs
         arrived = latency[np.isfinite(latency)]
         lateness = rows[:, col['lateness_s']]
-        out.update(late_commands=int(latency.size - arrived.size), latency_p50_ms=_pct(arrived, 50),
-                   latency_p99_ms=_pct(arrived, 99),
-                   latency_max_ms=float(arrived.max()) * 1e3 if arrived.size else math.nan,
-                   lateness_p99_ms=_pct(lateness[np.isfinite(lateness)], 99))
+        out.update(
+            late_commands=int(latency.size - arrived.size),
+            latency_p50_ms=_pct(arrived, 50),
+            latency_p99_ms=_pct(arrived, 99),
+            latency_max_ms=float(arrived.max()) * 1e3 if arrived.size else math.nan,
+            lateness_p99_ms=_pct(lateness[np.isfinite(lateness)], 99),
+        )
     else:
         compute = rows[:, col['compute_s']]
         out.update(compute_p50_ms=_pct(compute, 50), compute_p99_ms=_pct(compute, 99))

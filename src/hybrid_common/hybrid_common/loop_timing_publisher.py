@@ -45,8 +45,10 @@ class LoopTimingPublisher:
             return
         n, m = rows.shape
         msg = Float64MultiArray()
-        msg.layout.dim = [MultiArrayDimension(label='cycle', size=n, stride=n * m),
-                          MultiArrayDimension(label=self._label, size=m, stride=m)]
+        msg.layout.dim = [
+            MultiArrayDimension(label='cycle', size=n, stride=n * m),
+            MultiArrayDimension(label=self._label, size=m, stride=m),
+        ]
         msg.data = float_array(rows.ravel())
         self._pub.publish(msg)
 

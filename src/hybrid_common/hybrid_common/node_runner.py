@@ -68,6 +68,7 @@ def make_executor(kind: str | None = None) -> Executor:
         raise ValueError(f'HYBRID_EXECUTOR: expected one of {list(EXECUTORS)}, got {kind!r}')
     if kind == 'events':
         from rclpy.experimental import EventsExecutor
+
         return EventsExecutor()
     return SingleThreadedExecutor()
 
@@ -109,8 +110,9 @@ def release(executor: Executor | None, node: Node | None) -> None:
         node.destroy_node()
 
 
-def run_node(factory: Callable[[], Node], args: list[str] | None = None,
-             done: Callable[[Node], bool] | None = None) -> int:
+def run_node(
+    factory: Callable[[], Node], args: list[str] | None = None, done: Callable[[Node], bool] | None = None
+) -> int:
     """The ros2/demos ``main()`` idiom, shared by every node of the graph; returns the exit status.
 
     A ROS argument or parameter file rcl cannot parse, a ``ValueError`` while the node is constructed

@@ -12,8 +12,9 @@ class ParameterError(ValueError):
     """A node parameter is invalid at start-up; the message starts with the parameter's name."""
 
 
-def declare(node: Node, name: str, default: Any, description: str, read_only: bool = True,
-            dynamic_typing: bool = False) -> Any:
+def declare(
+    node: Node, name: str, default: Any, description: str, read_only: bool = True, dynamic_typing: bool = False
+) -> Any:
     """Declare one parameter with a description and return its value (override or default).
 
     ``dynamic_typing``: accept any type (e.g. an integer for a double) and leave the check to the
@@ -40,8 +41,10 @@ def reject_unknown_parameters(node: Node) -> None:
     overrides = getattr(node, '_parameter_overrides', {})  # likewise for the overrides
     unknown = sorted(set(overrides) - declared)
     if unknown:
-        raise ParameterError(f"parameter '{unknown[0]}': unknown to node {node.get_name()!r} "
-                             f'(it accepts {sorted(declared - {"use_sim_time"})})')
+        raise ParameterError(
+            f"parameter '{unknown[0]}': unknown to node {node.get_name()!r} "
+            f'(it accepts {sorted(declared - {"use_sim_time"})})'
+        )
 
 
 def declare_graph_node(node: Node, default_namespace: str, joint_count: int) -> tuple[str, str, list[str]]:
@@ -49,11 +52,13 @@ def declare_graph_node(node: Node, default_namespace: str, joint_count: int) -> 
     ``joint_name_prefix``; validated (unknown parameters refused). Returns (scenario_file,
     clock_mode, the expected joint names)."""
     scenario_file = declare(node, 'scenario_file', '', 'Scenario name (config/scenarios) or scenario file path')
-    clock_mode = declare(node, 'clock_mode', 'lockstep',
-                         "'lockstep' or 'realtime' (realtime: act on the newest input only)")
+    clock_mode = declare(
+        node, 'clock_mode', 'lockstep', "'lockstep' or 'realtime' (realtime: act on the newest input only)"
+    )
     prefix = declare(node, 'joint_name_prefix', '', "Expected joint names <prefix>1..6 ('' = '<ns>_joint_')")
-    require(clock_mode in ('lockstep', 'realtime'), 'clock_mode',
-            f"expected 'lockstep' or 'realtime', got {clock_mode!r}")
+    require(
+        clock_mode in ('lockstep', 'realtime'), 'clock_mode', f"expected 'lockstep' or 'realtime', got {clock_mode!r}"
+    )
     reject_unknown_parameters(node)
     ns = node.get_namespace().strip('/').rsplit('/', 1)[-1] or default_namespace
     return scenario_file, clock_mode, [f'{prefix or ns + "_joint_"}{i}' for i in range(1, joint_count + 1)]

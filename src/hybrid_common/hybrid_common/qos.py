@@ -55,14 +55,22 @@ OPERATOR_DEPTH = 10
 
 def recorded_profile() -> QoSProfile:
     """Reliable, transient-local, keep-last :data:`HISTORY_DEPTH`: the shape of every topic a run's record holds."""
-    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=HISTORY_DEPTH, reliability=ReliabilityPolicy.RELIABLE,
-                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST,
+        depth=HISTORY_DEPTH,
+        reliability=ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL,
+    )
 
 
 def volatile_profile() -> QoSProfile:
     """Reliable, volatile, keep-last :data:`OPERATOR_DEPTH`: compatible with any writer."""
-    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=OPERATOR_DEPTH, reliability=ReliabilityPolicy.RELIABLE,
-                      durability=DurabilityPolicy.VOLATILE)
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST,
+        depth=OPERATOR_DEPTH,
+        reliability=ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.VOLATILE,
+    )
 
 
 STATE_QOS = recorded_profile()
@@ -87,8 +95,13 @@ TARGET_QOS = volatile_profile()
 """Operator input (``/<follower>/target_wrench``): volatile, so any publisher is compatible."""
 
 PROFILES: dict[str, QoSProfile] = {
-    'STATE_QOS': STATE_QOS, 'COMMAND_QOS': COMMAND_QOS, 'SENSOR_QOS': SENSOR_QOS, 'CLOCK_QOS': CLOCK_QOS,
-    'CLOCK_READER_QOS': CLOCK_READER_QOS, 'STATUS_QOS': STATUS_QOS, 'TARGET_QOS': TARGET_QOS,
+    'STATE_QOS': STATE_QOS,
+    'COMMAND_QOS': COMMAND_QOS,
+    'SENSOR_QOS': SENSOR_QOS,
+    'CLOCK_QOS': CLOCK_QOS,
+    'CLOCK_READER_QOS': CLOCK_READER_QOS,
+    'STATUS_QOS': STATUS_QOS,
+    'TARGET_QOS': TARGET_QOS,
 }
 """Every profile by the name :mod:`hybrid_common.graph` refers to it with."""
 
@@ -100,11 +113,13 @@ def latest_only(profile: QoSProfile) -> QoSProfile:
     ones (a queue of 10 would add up to 100 ms of delay after a hiccup). Depth does not affect QoS
     compatibility, so these readers still match the graph's writers.
     """
-    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=profile.reliability,
-                      durability=profile.durability)
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST, depth=1, reliability=profile.reliability, durability=profile.durability
+    )
 
 
 def deep(profile: QoSProfile) -> QoSProfile:
     """``profile`` with history :data:`HISTORY_DEPTH`: how the recorder, which may lag the loop, reads."""
-    return QoSProfile(history=profile.history, depth=HISTORY_DEPTH, reliability=profile.reliability,
-                      durability=profile.durability)
+    return QoSProfile(
+        history=profile.history, depth=HISTORY_DEPTH, reliability=profile.reliability, durability=profile.durability
+    )

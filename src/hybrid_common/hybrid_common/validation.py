@@ -37,8 +37,17 @@ from typing import Any
 
 import numpy as np
 
-DROP_REASONS: tuple[str, ...] = ('length', 'empty', 'non_finite', 'names', 'stamp_off_grid', 'stamp_backwards',
-                                 'stamp_future', 'frame', 'unsynchronised')
+DROP_REASONS: tuple[str, ...] = (
+    'length',
+    'empty',
+    'non_finite',
+    'names',
+    'stamp_off_grid',
+    'stamp_backwards',
+    'stamp_future',
+    'frame',
+    'unsynchronised',
+)
 """Why a message was dropped; every :class:`MessageError` carries one of these."""
 
 NANOSEC_PER_SEC = 1_000_000_000
@@ -67,6 +76,7 @@ def new_counts() -> dict[str, int]:
 
 
 # --- arrays ------------------------------------------------------------------------------------
+
 
 def vector(values: Any, length: int, what: str = 'vector') -> np.ndarray:
     """``values`` as a float64 array of exactly ``length`` finite numbers (a new array).
@@ -97,6 +107,7 @@ def _short(values: Any, limit: int = 80) -> str:
 
 # --- joint names -------------------------------------------------------------------------------
 
+
 def joint_order(names: Sequence[str], expected: Sequence[str], what: str = 'joint names') -> np.ndarray | None:
     """Index array ``idx`` with ``values[idx]`` in the ``expected`` order, or None if already in order.
 
@@ -122,8 +133,9 @@ def joint_order(names: Sequence[str], expected: Sequence[str], what: str = 'join
     return np.array([index[n] for n in expected], dtype=np.intp)
 
 
-def joint_vectors(names: Sequence[str], fields: Mapping[str, Any], expected: Sequence[str],
-                  what: str = 'joint state') -> dict[str, np.ndarray]:
+def joint_vectors(
+    names: Sequence[str], fields: Mapping[str, Any], expected: Sequence[str], what: str = 'joint state'
+) -> dict[str, np.ndarray]:
     """Validate the named per-joint ``fields`` (e.g. position, velocity) and reorder them by name.
 
     Returns ``{field: array in the expected joint order}``. Every field must hold ``len(expected)``
@@ -139,6 +151,7 @@ def joint_vectors(names: Sequence[str], fields: Mapping[str, Any], expected: Seq
 
 # --- stamps ------------------------------------------------------------------------------------
 
+
 def stamp_ns(sec: int, nanosec: int) -> int:
     """``builtin_interfaces/Time`` as integer nanoseconds; ``stamp_off_grid`` if negative or nanosec >= 1e9."""
     sec, nanosec = int(sec), int(nanosec)
@@ -150,8 +163,16 @@ def stamp_ns(sec: int, nanosec: int) -> int:
     return ns
 
 
-def step_of(ns: int, period_ns: int, what: str = 'stamp', *, last: int | None = None, allow_equal: bool = False,
-            reference: int | None = None, max_lead: int | None = None) -> int:
+def step_of(
+    ns: int,
+    period_ns: int,
+    what: str = 'stamp',
+    *,
+    last: int | None = None,
+    allow_equal: bool = False,
+    reference: int | None = None,
+    max_lead: int | None = None,
+) -> int:
     """The control step ``k`` a stamp names (``ns = k * period_ns``), checked for order.
 
     * ``stamp_off_grid``: negative or not a multiple of ``period_ns``;
@@ -164,13 +185,15 @@ def step_of(ns: int, period_ns: int, what: str = 'stamp', *, last: int | None = 
         raise MessageError('stamp_off_grid', f'{what}: negative stamp {ns} ns')
     k, rem = divmod(int(ns), int(period_ns))
     if rem:
-        raise MessageError('stamp_off_grid',
-                           f'{what}: stamp {ns} ns is not a multiple of the control period ({period_ns} ns)')
+        raise MessageError(
+            'stamp_off_grid', f'{what}: stamp {ns} ns is not a multiple of the control period ({period_ns} ns)'
+        )
     if last is not None and (k < last or (k == last and not allow_equal)):
         raise MessageError('stamp_backwards', f'{what}: step {k} is not newer than step {last} already used')
     if reference is not None and max_lead is not None and k > reference + max_lead:
-        raise MessageError('stamp_future',
-                           f'{what}: step {k} is more than {max_lead} periods ahead of the current step {reference}')
+        raise MessageError(
+            'stamp_future', f'{what}: step {k} is more than {max_lead} periods ahead of the current step {reference}'
+        )
     return k
 
 
@@ -205,12 +228,16 @@ class StepReference:
 
 # --- frames and wrenches -----------------------------------------------------------------------
 
+
 def check_frame(frame_id: str, expected: str | Collection[str], what: str = 'wrench') -> str:
     """``frame_id`` must equal ``expected`` (or be one of them); reason ``frame``."""
     allowed = [expected] if isinstance(expected, str) else list(expected)
     if frame_id not in allowed:
-        raise MessageError('frame', f'{what}: frame {frame_id!r}, expected {allowed[0]!r}'
-                           + (f' (or one of {allowed})' if len(allowed) > 1 else ''))
+        raise MessageError(
+            'frame',
+            f'{what}: frame {frame_id!r}, expected {allowed[0]!r}'
+            + (f' (or one of {allowed})' if len(allowed) > 1 else ''),
+        )
     return frame_id
 
 
@@ -220,8 +247,9 @@ def wrench(values: Any, frame_id: str, expected_frame: str | Collection[str], wh
     return vector(values, 6, what)
 
 
-def target_force(values: Any, frame_id: str, expected_frames: Collection[str],
-                 what: str = 'target_wrench') -> np.ndarray | None:
+def target_force(
+    values: Any, frame_id: str, expected_frames: Collection[str], what: str = 'target_wrench'
+) -> np.ndarray | None:
     """An F_d override: the force part [fx, fy, fz], or None for "clear" (all three NaN).
 
     Anything else with a NaN/inf is ``non_finite``; the frame must be one of ``expected_frames``.
@@ -237,6 +265,7 @@ def target_force(values: Any, frame_id: str, expected_frames: Collection[str],
     if np.all(np.isnan(force)):
         return None
     if not np.all(np.isfinite(force)):
-        raise MessageError('non_finite', f'{what}: force must be all finite (set) or all NaN (clear), '
-                           f'got {force.tolist()}')
+        raise MessageError(
+            'non_finite', f'{what}: force must be all finite (set) or all NaN (clear), got {force.tolist()}'
+        )
     return force

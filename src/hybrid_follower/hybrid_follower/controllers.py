@@ -59,21 +59,51 @@ from hybrid_follower.thesis_law import force_error, velocity_error, world_force
 def controllers_file() -> Path:
     """``config/controllers.yaml``: the comparison laws' gains and tuning rule inputs."""
     return config_dir() / 'controllers.yaml'
+
+
 DEFAULT_PERIOD = 0.01  # s; DESIGN section 8 (100 Hz). Pass the scenario's control_period_s.
 
 # Parameter kinds: 'gain' = 6 positive numbers, 'gain0' = 6 numbers >= 0, 'pose' = 6 numbers (expressions ok),
 # 'pos' = one positive number, 'pos0' = one number >= 0, 'bool', 'axes' = 6 x 0|1 or the string 'selection_force'.
 PARAMETERS: dict[str, dict[str, str]] = {
-    'raibert_craig': {'K_pp': 'gain', 'K_pd': 'gain', 'gain_pose': 'pose', 'gain_pose_guess': 'pose',
-                      'K_fP': 'gain0', 'K_fI': 'gain0', 'D_f': 'gain0',
-                      'force_integral_limit_N': 'pos', 'integrate_above_N': 'pos0'},
-    'yoshikawa': {'K_pp': 'gain', 'K_pd': 'gain', 'K_fd': 'gain0', 'K_fP': 'gain0', 'K_fI': 'gain0',
-                  'force_integral_limit_N': 'pos', 'integrate_above_N': 'pos0'},
-    'parallel': {'K_P': 'gain', 'K_D': 'gain', 'C_P': 'gain0', 'C_I': 'gain0',
-                 'position_offset_limit_m': 'pos', 'integrate_above_N': 'pos0'},
+    'raibert_craig': {
+        'K_pp': 'gain',
+        'K_pd': 'gain',
+        'gain_pose': 'pose',
+        'gain_pose_guess': 'pose',
+        'K_fP': 'gain0',
+        'K_fI': 'gain0',
+        'D_f': 'gain0',
+        'force_integral_limit_N': 'pos',
+        'integrate_above_N': 'pos0',
+    },
+    'yoshikawa': {
+        'K_pp': 'gain',
+        'K_pd': 'gain',
+        'K_fd': 'gain0',
+        'K_fP': 'gain0',
+        'K_fI': 'gain0',
+        'force_integral_limit_N': 'pos',
+        'integrate_above_N': 'pos0',
+    },
+    'parallel': {
+        'K_P': 'gain',
+        'K_D': 'gain',
+        'C_P': 'gain0',
+        'C_I': 'gain0',
+        'position_offset_limit_m': 'pos',
+        'integrate_above_N': 'pos0',
+    },
     'impedance': {'M_d': 'gain', 'D_d': 'gain', 'K_d': 'gain0', 'force_reference': 'bool'},
-    'admittance': {'M_a': 'gain', 'D_a': 'gain', 'K_a': 'gain0', 'selected_axes': 'axes',
-                   'K_pp': 'gain', 'K_pd': 'gain', 'offset_limit_m': 'pos'},
+    'admittance': {
+        'M_a': 'gain',
+        'D_a': 'gain',
+        'K_a': 'gain0',
+        'selected_axes': 'axes',
+        'K_pp': 'gain',
+        'K_pd': 'gain',
+        'offset_limit_m': 'pos',
+    },
 }
 
 
@@ -119,8 +149,9 @@ def _parse(kind: str, value: Any, key: str) -> Any:
     raise AssertionError(kind)
 
 
-def controller_parameters(config: HybridConfig, path: str | Path | None = None,
-                          key: str = 'follower.controller_params') -> dict[str, Any]:
+def controller_parameters(
+    config: HybridConfig, path: str | Path | None = None, key: str = 'follower.controller_params'
+) -> dict[str, Any]:
     """The validated gains of ``config.controller``: its ``controllers.yaml`` section with
     ``config.controller_params`` merged over it. Empty for the two HybridController laws."""
     name = config.controller
@@ -145,8 +176,13 @@ def controller_parameters(config: HybridConfig, path: str | Path | None = None,
     return out
 
 
-def make_controller(model: ArmModel, follower_spec_or_config: Any, *, period: float | None = None,
-                    controllers_file: str | Path | None = None):
+def make_controller(
+    model: ArmModel,
+    follower_spec_or_config: Any,
+    *,
+    period: float | None = None,
+    controllers_file: str | Path | None = None,
+):
     """Build the follower law named by ``controller``.
 
     ``follower_spec_or_config``: a :class:`HybridConfig`, a ``FollowerSpec`` (its ``.control``) or a
@@ -239,8 +275,14 @@ class _TaskLaw:
     def _errors(self, q, qd, leader: LeaderMotion, wrench, force_desired, wrench_frame):
         """Measurements plus the thesis's errors X_e (4.21), Ẋ_e (4.23), F_e (4.22)."""
         terms, state, force = self._measure(q, qd, wrench, wrench_frame)
-        return (terms, state, force, pose_error(leader.pose, state.pose),
-                velocity_error(leader.velocity, state.velocity), force_error(force_desired, force))
+        return (
+            terms,
+            state,
+            force,
+            pose_error(leader.pose, state.pose),
+            velocity_error(leader.velocity, state.velocity),
+            force_error(force_desired, force),
+        )
 
     def _id(self, terms, state, u):
         return inverse_dynamics_torque(terms, state, u, self.config.jacobian_damping)
@@ -254,8 +296,9 @@ class _IntegralLaw(_TaskLaw):
 
     def __init__(self, model: ArmModel, config: HybridConfig, params: dict[str, Any], period: float) -> None:
         super().__init__(model, config, params, period)
-        self.integrator = BoundedIntegrator(self._s_f, params[self.integral_gain], params[self.integral_limit],
-                                            period, params['integrate_above_N'])
+        self.integrator = BoundedIntegrator(
+            self._s_f, params[self.integral_gain], params[self.integral_limit], period, params['integrate_above_N']
+        )
 
     def reset(self) -> None:
         super().reset()
@@ -438,8 +481,16 @@ class AdmittanceController(_TaskLaw):
         return HybridOutput(tau, state.pose, state.velocity, x_e, xd_e, f_e, u, force)
 
 
-LAWS = {c.name: c for c in (RaibertCraigController, YoshikawaController, ParallelController,
-                            ImpedanceController, AdmittanceController)}
+LAWS = {
+    c.name: c
+    for c in (
+        RaibertCraigController,
+        YoshikawaController,
+        ParallelController,
+        ImpedanceController,
+        AdmittanceController,
+    )
+}
 assert set(LAWS) | set(CONTROLLERS) == set(ALL_CONTROLLERS)
 
 
@@ -491,16 +542,37 @@ def tuning_rule(model: ArmModel, scenario: Any, guess: np.ndarray, integral_frac
     c_p = (omega_f2 - k_pp) / (k_pp * k0)
     trans = np.array([1.0, 1.0, 1.0, 0.0, 0.0, 0.0])  # force-loop gains: translational axes (isotropic)
     return {
-        'contact_pose': pose, 'gain_configuration': q_c, 'w': w, 'wall_stiffness': k0, 'omega_f2': omega_f2,
-        'omega_i': omega_i, 'mass': mass,
-        'raibert_craig': {'K_pp': gains.K_pp, 'K_pd': gains.K_pd, 'gain_pose': pose, 'K_fP': (k_fp - 1.0) * trans,
-                          'K_fI': k_fp * omega_i * trans, 'D_f': k_fd / w * trans},
-        'yoshikawa': {'K_pp': gains.K_pp, 'K_pd': gains.K_pd, 'K_fd': gains.K_fd, 'K_fP': (k_fp - 1.0) * trans,
-                      'K_fI': k_fp * omega_i * trans},
+        'contact_pose': pose,
+        'gain_configuration': q_c,
+        'w': w,
+        'wall_stiffness': k0,
+        'omega_f2': omega_f2,
+        'omega_i': omega_i,
+        'mass': mass,
+        'raibert_craig': {
+            'K_pp': gains.K_pp,
+            'K_pd': gains.K_pd,
+            'gain_pose': pose,
+            'K_fP': (k_fp - 1.0) * trans,
+            'K_fI': k_fp * omega_i * trans,
+            'D_f': k_fd / w * trans,
+        },
+        'yoshikawa': {
+            'K_pp': gains.K_pp,
+            'K_pd': gains.K_pd,
+            'K_fd': gains.K_fd,
+            'K_fP': (k_fp - 1.0) * trans,
+            'K_fI': k_fp * omega_i * trans,
+        },
         'parallel': {'K_P': gains.K_pp, 'K_D': gains.K_pd, 'C_P': c_p * trans, 'C_I': c_p * omega_i * trans},
         'impedance': {'M_d': np.full(6, mass), 'D_d': mass * gains.K_pd, 'K_d': mass * gains.K_pp},
-        'admittance': {'M_a': np.full(6, mass), 'D_a': mass * gains.K_pd, 'K_a': mass * gains.K_pp,
-                       'K_pp': gains.K_pp, 'K_pd': gains.K_pd},
+        'admittance': {
+            'M_a': np.full(6, mass),
+            'D_a': mass * gains.K_pd,
+            'K_a': mass * gains.K_pp,
+            'K_pp': gains.K_pp,
+            'K_pd': gains.K_pd,
+        },
     }
 
 

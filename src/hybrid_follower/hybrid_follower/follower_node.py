@@ -182,8 +182,10 @@ class FollowerNode(CountsDrops, FlushesLoopTiming, Node):
         declare_control_parameters(self, scenario.follower.control)
         self._build(scenario, params)
         self._connect(params)
-        self.get_logger().info(f'follower controller ready ({scenario.follower.control.controller}, leader q̈ '
-                               f'{params.leader_acceleration}, {params.clock_mode})')
+        self.get_logger().info(
+            f'follower controller ready ({scenario.follower.control.controller}, leader q̈ '
+            f'{params.leader_acceleration}, {params.clock_mode})'
+        )
 
     def _build(self, scenario: FollowerSetup, params: FollowerParameters) -> None:
         """The law with its safety layer and the input synchroniser."""
@@ -200,40 +202,53 @@ class FollowerNode(CountsDrops, FlushesLoopTiming, Node):
         self.model = ArmModel(scenario.robot)
         self.observer = LeaderObserver(self.model, scenario.leader_transform, config.min_cos_theta)
         self.safety = params.safety
-        self.safe = SafeController(self.model, config_from_parameters(self, config), self.observer, self.limits,
-                                   self.safety, period=scenario.control_period)
+        self.safe = SafeController(
+            self.model,
+            config_from_parameters(self, config),
+            self.observer,
+            self.limits,
+            self.safety,
+            period=scenario.control_period,
+        )
         self.add_on_set_parameters_callback(on_set_parameters)
         self.add_post_set_parameters_callback(self._after_set_parameters)
         self._drops = DropCounter(self.get_logger())
-        self._sync = InputSynchroniser(self.period, self.realtime, self.measured_acceleration, self.safety,
-                                       self._drops)
+        self._sync = InputSynchroniser(self.period, self.realtime, self.measured_acceleration, self.safety, self._drops)
         self.force_override: np.ndarray | None = None
         self.last_flags = 0
 
     def _subscribe(self, spec: TopicSpec, namespace: str, callback, clock_mode: str) -> Subscription:
-        return self.create_subscription(spec.msg_type, spec.in_namespace(namespace), callback,
-                                        spec.reader_profile(CONTROLLER, clock_mode))
+        return self.create_subscription(
+            spec.msg_type, spec.in_namespace(namespace), callback, spec.reader_profile(CONTROLLER, clock_mode)
+        )
 
     def _connect(self, params: FollowerParameters) -> None:
         """Subscriptions and publishers, from the graph specification."""
         fns, lns, mode = params.follower_namespace, params.leader_namespace, params.clock_mode
-        self._subs = [self._subscribe(JOINT_STATES, lns, self._on_leader_state, mode),
-                      self._subscribe(JOINT_STATES, fns, self._on_follower_state, mode),
-                      self._subscribe(WRENCH, fns, self._on_wrench, mode),
-                      self._subscribe(TARGET_WRENCH, fns, self._on_target, mode)]
+        self._subs = [
+            self._subscribe(JOINT_STATES, lns, self._on_leader_state, mode),
+            self._subscribe(JOINT_STATES, fns, self._on_follower_state, mode),
+            self._subscribe(WRENCH, fns, self._on_wrench, mode),
+            self._subscribe(TARGET_WRENCH, fns, self._on_target, mode),
+        ]
         if self.measured_acceleration:
             self._subs.append(self._subscribe(JOINT_STATE_FULL, lns, self._on_leader_full, mode))
-        self._status = StatusPublisher(self, fns, self.world_frame, self.period,
-                                       lambda: (self._drops.by_reason, self.safe.flag_steps))
+        self._status = StatusPublisher(
+            self, fns, self.world_frame, self.period, lambda: (self._drops.by_reason, self.safe.flag_steps)
+        )
         self._command = JointStateWriter(self.follower_names)  # reused message (rclpy serializes on publish)
-        self._timing = (LoopTimingPublisher(self, CONTROLLER_FIELDS, CONTROLLER_LOOP_TIMING.in_namespace(fns))
-                        if self.realtime else None)
+        self._timing = (
+            LoopTimingPublisher(self, CONTROLLER_FIELDS, CONTROLLER_LOOP_TIMING.in_namespace(fns))
+            if self.realtime
+            else None
+        )
         self._watchdog = None
         if self.realtime:  # lockstep is event-driven by stamps: no wall-clock timer may touch the law
             self._watchdog = self.create_timer(self.safety.state_stale_periods * self.period, self._on_watchdog)
         # Created last: the lockstep clock takes a matched command publisher as 'controller is up'.
-        self._command_pub = self.create_publisher(JOINT_COMMAND.msg_type, JOINT_COMMAND.in_namespace(fns),
-                                                  JOINT_COMMAND.profile)
+        self._command_pub = self.create_publisher(
+            JOINT_COMMAND.msg_type, JOINT_COMMAND.in_namespace(fns), JOINT_COMMAND.profile
+        )
 
     def destroy_node(self) -> None:
         self._status.flush()  # the final counters reach the recorder
@@ -272,16 +287,18 @@ class FollowerNode(CountsDrops, FlushesLoopTiming, Node):
         if not any(p.name == 'selection_force' or p.name in GAIN_NAMES for p in params):
             return
         self.safe.set_config(config_from_parameters(self, self.safe.config))
-        self.get_logger().info('controller updated: ' + ', '.join(f'{p.name}={list(p.value)}' for p in params
-                                                                  if p.name not in update))
+        self.get_logger().info(
+            'controller updated: ' + ', '.join(f'{p.name}={list(p.value)}' for p in params if p.name not in update)
+        )
 
     # --- inputs ---------------------------------------------------------------------------------
     def _on_leader_state(self, msg: JointState) -> None:
         now = time.monotonic_ns()
         try:
             k = self._sync.step_of(stamp_to_ns(msg.header.stamp), 'leader joint_states')
-            q, qd = joint_vectors(msg.name, {'position': msg.position, 'velocity': msg.velocity},
-                                  self.leader_names, 'leader joint_states').values()
+            q, qd = joint_vectors(
+                msg.name, {'position': msg.position, 'velocity': msg.velocity}, self.leader_names, 'leader joint_states'
+            ).values()
             self._sync.add_leader_state(k, q, qd, now)
         except MessageError as exc:
             self._drops.exc(exc)
@@ -293,10 +310,16 @@ class FollowerNode(CountsDrops, FlushesLoopTiming, Node):
         try:
             k = self._sync.step_of(stamp_to_ns(msg.header.stamp), 'leader joint_state_full')
             if len(msg.points) != 1:
-                raise MessageError('empty' if not msg.points else 'length',
-                                   f'leader joint_state_full: expected exactly one point, got {len(msg.points)}')
-            acc = joint_vectors(msg.joint_names, {'accelerations': msg.points[0].accelerations},
-                                self.leader_names, 'leader joint_state_full')['accelerations']
+                raise MessageError(
+                    'empty' if not msg.points else 'length',
+                    f'leader joint_state_full: expected exactly one point, got {len(msg.points)}',
+                )
+            acc = joint_vectors(
+                msg.joint_names,
+                {'accelerations': msg.points[0].accelerations},
+                self.leader_names,
+                'leader joint_state_full',
+            )['accelerations']
             self._sync.add_leader_acceleration(k, acc, now)
         except MessageError as exc:
             self._drops.exc(exc)
@@ -307,8 +330,12 @@ class FollowerNode(CountsDrops, FlushesLoopTiming, Node):
         now = time.monotonic_ns()
         try:
             k = self._sync.step_of(stamp_to_ns(msg.header.stamp), 'follower joint_states')
-            q, qd = joint_vectors(msg.name, {'position': msg.position, 'velocity': msg.velocity},
-                                  self.follower_names, 'follower joint_states').values()
+            q, qd = joint_vectors(
+                msg.name,
+                {'position': msg.position, 'velocity': msg.velocity},
+                self.follower_names,
+                'follower joint_states',
+            ).values()
             recovered = self._sync.add_follower_state(k, q, qd, now)
         except MessageError as exc:
             self._drops.exc(exc)
@@ -347,8 +374,9 @@ class FollowerNode(CountsDrops, FlushesLoopTiming, Node):
         if not self._sync.check_own_state(time.monotonic_ns()):
             return
         if not was_stale:
-            self.get_logger().warning(f'follower state stale: none since step {self._sync.newest_step("state")}; '
-                                      'no command (the plant holds)')
+            self.get_logger().warning(
+                f'follower state stale: none since step {self._sync.newest_step("state")}; no command (the plant holds)'
+            )
         self.safe.flag_steps['state_stale'] += 1
         self._status.own_state_stale()
 
@@ -374,11 +402,13 @@ class FollowerNode(CountsDrops, FlushesLoopTiming, Node):
             if self._timing is not None:
                 self._timing.answered(k, start_ns)
         else:
-            self.get_logger().error(f'step {k}: no finite command ({flag_names(out.flags)}); none published',
-                                    throttle_duration_sec=1.0)
+            self.get_logger().error(
+                f'step {k}: no finite command ({flag_names(out.flags)}); none published', throttle_duration_sec=1.0
+            )
         if out.flags & ~FLAG['saturated'] and out.flags != self.last_flags:
-            self.get_logger().warning(f'step {k}: {", ".join(flag_names(out.flags))} (mode {out.mode})',
-                                      throttle_duration_sec=1.0)
+            self.get_logger().warning(
+                f'step {k}: {", ".join(flag_names(out.flags))} (mode {out.mode})', throttle_duration_sec=1.0
+            )
         self.last_flags = out.flags
         self._status.step(k, out, self._sync.age('leader', k), self._sync.age('wrench', k))
 

@@ -80,8 +80,9 @@ def check_selection(value: Any) -> str | None:
 def check_gain(name: str, value: Any) -> str | None:
     """None if ``value`` is a valid gain diagonal, else the reason (naming the parameter)."""
     v = _as_list(value)
-    if len(v) != 6 or not all(isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) and x > 0
-                              for x in v):
+    if len(v) != 6 or not all(
+        isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) and x > 0 for x in v
+    ):
         return f"parameter '{name}': expected 6 finite positive numbers, got {v}"
     return None
 
@@ -119,17 +120,31 @@ def declare_follower_parameters(node: Node) -> FollowerParameters:
     lns = declare(node, 'leader_namespace', 'leader', 'Namespace of the leader plant')
     fprefix = declare(node, 'follower_joint_prefix', '', "Follower joint names <prefix>1..6 ('' = '<ns>_joint_')")
     lprefix = declare(node, 'leader_joint_prefix', '', "Leader joint names <prefix>1..6 ('' = '<ns>_joint_')")
-    acc_source = declare(node, 'leader_acceleration', 'measured',
-                         "'measured' (leader joint_state_full) or 'estimated' (finite difference; not "
-                         'bit-comparable with headless)')
+    acc_source = declare(
+        node,
+        'leader_acceleration',
+        'measured',
+        "'measured' (leader joint_state_full) or 'estimated' (finite difference; not bit-comparable with headless)",
+    )
     clock_mode = declare(node, 'clock_mode', 'lockstep', "'lockstep' (exact stamp pairing) or 'realtime'")
     world_frame = declare(node, 'world_frame', 'world', 'frame_id accepted on target_wrench (or empty)')
     defaults = SafetyParams()
-    safety_values = {name: declare(node, name, getattr(defaults, name), SAFETY_DESCRIPTIONS[name],
-                                   read_only=name not in RUNTIME_SAFETY, dynamic_typing=True)
-                     for name in SafetyParams.names()}
-    require(acc_source in ACCELERATION_SOURCES, 'leader_acceleration',
-            f'expected one of {list(ACCELERATION_SOURCES)}, got {acc_source!r}')
+    safety_values = {
+        name: declare(
+            node,
+            name,
+            getattr(defaults, name),
+            SAFETY_DESCRIPTIONS[name],
+            read_only=name not in RUNTIME_SAFETY,
+            dynamic_typing=True,
+        )
+        for name in SafetyParams.names()
+    }
+    require(
+        acc_source in ACCELERATION_SOURCES,
+        'leader_acceleration',
+        f'expected one of {list(ACCELERATION_SOURCES)}, got {acc_source!r}',
+    )
     require(clock_mode in CLOCK_MODES, 'clock_mode', f'expected one of {list(CLOCK_MODES)}, got {clock_mode!r}')
     require(bool(fns.strip('/')), 'follower_namespace', 'must not be empty')
     require(bool(lns.strip('/')), 'leader_namespace', 'must not be empty')
@@ -137,21 +152,37 @@ def declare_follower_parameters(node: Node) -> FollowerParameters:
         reason = check_safety_parameter(name, value)
         if reason:
             raise ParameterError(reason)
-    return FollowerParameters(scenario_file, '/' + fns.strip('/'), '/' + lns.strip('/'), _joint_names(fprefix, fns),
-                              _joint_names(lprefix, lns), acc_source, clock_mode, world_frame,
-                              safety_params_from(safety_values))
+    return FollowerParameters(
+        scenario_file,
+        '/' + fns.strip('/'),
+        '/' + lns.strip('/'),
+        _joint_names(fprefix, fns),
+        _joint_names(lprefix, lns),
+        acc_source,
+        clock_mode,
+        world_frame,
+        safety_params_from(safety_values),
+    )
 
 
 def declare_control_parameters(node: Node, config: HybridConfig) -> None:
     """Declare S_f and the gains with the scenario's values as defaults, validate them, and refuse
     any parameter the node does not declare (call it after every other declaration)."""
-    node.declare_parameter('selection_force', [int(x) for x in config.selection_force], ParameterDescriptor(
-        description='Diagonal of S_f (6 x 0|1, 1 = force-controlled axis); changeable at run time'))
+    node.declare_parameter(
+        'selection_force',
+        [int(x) for x in config.selection_force],
+        ParameterDescriptor(description='Diagonal of S_f (6 x 0|1, 1 = force-controlled axis); changeable at run time'),
+    )
     for name in GAIN_NAMES:
         # dynamic_typing: integer lists (K_pp:=[400,400,400,100,100,100]) are accepted as well as doubles.
-        node.declare_parameter(name, [float(x) for x in getattr(config.gains, name)], ParameterDescriptor(
-            description=f'Gain {name} (6 positive numbers, task axes x y z phi theta psi); changeable at run time',
-            dynamic_typing=True))
+        node.declare_parameter(
+            name,
+            [float(x) for x in getattr(config.gains, name)],
+            ParameterDescriptor(
+                description=f'Gain {name} (6 positive numbers, task axes x y z phi theta psi); changeable at run time',
+                dynamic_typing=True,
+            ),
+        )
     reason = check_runtime(node.get_parameters(['selection_force', *GAIN_NAMES]))
     if reason:
         raise ParameterError(reason)

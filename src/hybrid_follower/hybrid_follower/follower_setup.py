@@ -22,8 +22,9 @@ from hybrid_follower.force_reference import ForceProfile
 from hybrid_follower.hybrid import HybridConfig
 
 FOLLOWER_REQUIRED = frozenset({'controller', 'selection_force', 'gains'})
-FOLLOWER_OPTIONAL = frozenset({'selection_position', 'force_reference', 'jacobian_damping', 'min_cos_theta',
-                               'controller_params'})
+FOLLOWER_OPTIONAL = frozenset(
+    {'selection_position', 'force_reference', 'jacobian_damping', 'min_cos_theta', 'controller_params'}
+)
 
 
 @dataclass(frozen=True)
@@ -44,8 +45,9 @@ class FollowerSpec:
         elif control.controller == 'position':
             force = ForceProfile.zero()
         else:
-            raise ConfigError(f'{key}.force_reference: missing required key (needed by controller '
-                              f'{control.controller!r})')
+            raise ConfigError(
+                f'{key}.force_reference: missing required key (needed by controller {control.controller!r})'
+            )
         return cls(control, force)
 
 

@@ -67,8 +67,12 @@ class ForceProfile:
             tk = f'{key}.terms[{i}]'
             term = as_mapping(term, tk)
             kind = choice(term.get('type'), f'{tk}.type', TERM_TYPES)
-            fields = {'constant': ({'value'}, set()), 'step': ({'time', 'height'}, set()),
-                      'ramp': ({'slope'}, {'start'}), 'sine': ({'amplitude', 'angular_frequency'}, {'phase'})}[kind]
+            fields = {
+                'constant': ({'value'}, set()),
+                'step': ({'time', 'height'}, set()),
+                'ramp': ({'slope'}, {'start'}),
+                'sine': ({'amplitude', 'angular_frequency'}, {'phase'}),
+            }[kind]
             check_keys(term, tk, fields[0] | {'type'}, fields[1])
             if kind == 'constant':
                 terms.append(ForceTerm(kind, as_float(term['value'], f'{tk}.value')))
@@ -76,10 +80,18 @@ class ForceProfile:
                 height, time = as_float(term['height'], f'{tk}.height'), as_float(term['time'], f'{tk}.time')
                 terms.append(ForceTerm(kind, height, time))
             elif kind == 'ramp':
-                terms.append(ForceTerm(kind, as_float(term['slope'], f'{tk}.slope'),
-                                       as_float(term.get('start', 0.0), f'{tk}.start')))
+                terms.append(
+                    ForceTerm(
+                        kind, as_float(term['slope'], f'{tk}.slope'), as_float(term.get('start', 0.0), f'{tk}.start')
+                    )
+                )
             else:
-                terms.append(ForceTerm(kind, as_float(term['amplitude'], f'{tk}.amplitude'),
-                                       angular_frequency=as_float(term['angular_frequency'], f'{tk}.angular_frequency'),
-                                       phase=as_float(term.get('phase', 0.0), f'{tk}.phase')))
+                terms.append(
+                    ForceTerm(
+                        kind,
+                        as_float(term['amplitude'], f'{tk}.amplitude'),
+                        angular_frequency=as_float(term['angular_frequency'], f'{tk}.angular_frequency'),
+                        phase=as_float(term.get('phase', 0.0), f'{tk}.phase'),
+                    )
+                )
         return cls(axis, tuple(terms))

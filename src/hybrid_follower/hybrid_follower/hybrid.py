@@ -95,17 +95,21 @@ class HybridConfig:
         if 'selection_position' in data:
             s_p = as_vector(data['selection_position'], f'{key}.selection_position', 6)
             if not np.array_equal(s_p + s_f, np.ones(6)):
-                raise ConfigError(f'{key}.selection_position: S_p + S_f must equal I (4.20); '
-                                  f'got S_p={s_p.tolist()}, S_f={s_f.tolist()}')
+                raise ConfigError(
+                    f'{key}.selection_position: S_p + S_f must equal I (4.20); '
+                    f'got S_p={s_p.tolist()}, S_f={s_f.tolist()}'
+                )
         params = data.get('controller_params')
         if params is not None:
             params = dict(as_mapping(params, f'{key}.controller_params'))
-        return cls(HybridGains.from_dict(data.get('gains'), f'{key}.gains'), s_f,
-                   choice(data.get('controller', DEFAULT_CONTROLLER), f'{key}.controller', ALL_CONTROLLERS),
-                   as_positive(data.get('jacobian_damping', JACOBIAN_DAMPING), f'{key}.jacobian_damping',
-                               allow_zero=True),
-                   _min_cos_theta(data.get('min_cos_theta', MIN_COS_THETA), f'{key}.min_cos_theta'),
-                   params)
+        return cls(
+            HybridGains.from_dict(data.get('gains'), f'{key}.gains'),
+            s_f,
+            choice(data.get('controller', DEFAULT_CONTROLLER), f'{key}.controller', ALL_CONTROLLERS),
+            as_positive(data.get('jacobian_damping', JACOBIAN_DAMPING), f'{key}.jacobian_damping', allow_zero=True),
+            _min_cos_theta(data.get('min_cos_theta', MIN_COS_THETA), f'{key}.min_cos_theta'),
+            params,
+        )
 
 
 def _min_cos_theta(value: Any, key: str) -> float:
@@ -147,8 +151,9 @@ class LeaderObserver:
     terms, is :func:`hybrid_follower.thesis_law.leader_motion`.
     """
 
-    def __init__(self, model: ArmModel, transform: RigidTransform | None = None,
-                 min_cos_theta: float = MIN_COS_THETA) -> None:
+    def __init__(
+        self, model: ArmModel, transform: RigidTransform | None = None, min_cos_theta: float = MIN_COS_THETA
+    ) -> None:
         self.model = model
         self.data = model.new_data()
         self.transform = transform or RigidTransform.identity()
@@ -158,14 +163,16 @@ class LeaderObserver:
     def motion(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> LeaderMotion:
         if not self.transform.is_identity:
             rotation, position, twist, accel = self.model.flange_motion(self.data, q, qd, qdd)
-            pose, vel, acc = leader_task_motion(rotation, position, twist, accel, self.transform, self._euler,
-                                                self.min_cos_theta)
+            pose, vel, acc = leader_task_motion(
+                rotation, position, twist, accel, self.transform, self._euler, self.min_cos_theta
+            )
             self._euler = pose[3:]
             return LeaderMotion(pose, vel, acc)
         model, data, fid = self.model.model, self.data, self.model.flange_frame_id
         pin.forwardKinematics(model, data, q, qd, qdd)
-        (r00, _, _, x), (r10, _, _, y), (r20, r21, r22, z), _ = \
-            pin.updateFramePlacement(model, data, fid).homogeneous.tolist()
+        (r00, _, _, x), (r10, _, _, y), (r20, r21, r22, z), _ = pin.updateFramePlacement(
+            model, data, fid
+        ).homogeneous.tolist()
         vx, vy, vz, w0, w1, w2 = pin.getFrameVelocity(model, data, fid, LWA).vector.tolist()
         ax, ay, az, a0, a1, a2 = pin.getFrameClassicalAcceleration(model, data, fid, LWA).vector.tolist()
         phi, theta, psi = euler_zyx_entries(r00, r10, r20, r21, r22, self._euler)
@@ -173,8 +180,11 @@ class LeaderObserver:
         dphi, dth, dpsi = b_inverse_times(cf, sf, ct, tt, w0, w1, w2)  # Θ̇ = B^-1 ω (4.5)
         ddphi, ddth, ddpsi = euler_acceleration_entries(cf, sf, ct, st, tt, dphi, dth, dpsi, a0, a1, a2)  # Θ̈
         self._euler = (phi, theta, psi)
-        return LeaderMotion(np.array((x, y, z, phi, theta, psi)), np.array((vx, vy, vz, dphi, dth, dpsi)),
-                            np.array((ax, ay, az, ddphi, ddth, ddpsi)))
+        return LeaderMotion(
+            np.array((x, y, z, phi, theta, psi)),
+            np.array((vx, vy, vz, dphi, dth, dpsi)),
+            np.array((ax, ay, az, ddphi, ddth, ddpsi)),
+        )
 
 
 def _world_wrench(wrench: np.ndarray, wrench_frame: str, placement: list[list[float]]) -> np.ndarray:
@@ -183,9 +193,16 @@ def _world_wrench(wrench: np.ndarray, wrench_frame: str, placement: list[list[fl
     if wrench_frame == 'sensor':
         (r00, r01, r02, _), (r10, r11, r12, _), (r20, r21, r22, _), _ = placement
         f0, f1, f2, m0, m1, m2 = wrench.tolist()
-        return np.array((-(r00 * f0 + r01 * f1 + r02 * f2), -(r10 * f0 + r11 * f1 + r12 * f2),
-                         -(r20 * f0 + r21 * f1 + r22 * f2), -(r00 * m0 + r01 * m1 + r02 * m2),
-                         -(r10 * m0 + r11 * m1 + r12 * m2), -(r20 * m0 + r21 * m1 + r22 * m2)))
+        return np.array(
+            (
+                -(r00 * f0 + r01 * f1 + r02 * f2),
+                -(r10 * f0 + r11 * f1 + r12 * f2),
+                -(r20 * f0 + r21 * f1 + r22 * f2),
+                -(r00 * m0 + r01 * m1 + r02 * m2),
+                -(r10 * m0 + r11 * m1 + r12 * m2),
+                -(r20 * m0 + r21 * m1 + r22 * m2),
+            )
+        )
     if wrench_frame == 'world':
         return np.array(wrench, dtype=float)
     raise ValueError(f"wrench_frame: expected 'world' or 'sensor', got {wrench_frame!r}")
@@ -206,8 +223,10 @@ class HybridController:
     def __init__(self, model: ArmModel, config: HybridConfig) -> None:
         if config.controller not in CONTROLLERS:
             # Fail loudly rather than run the thesis law under another law's name.
-            raise ConfigError(f'follower.controller: {config.controller!r} is not a HybridController law; '
-                              'build it with hybrid_follower.controllers.make_controller()')
+            raise ConfigError(
+                f'follower.controller: {config.controller!r} is not a HybridController law; '
+                'build it with hybrid_follower.controllers.make_controller()'
+            )
         self.model = model
         self.data = model.new_data()
         self.config = config
@@ -238,8 +257,15 @@ class HybridController:
         """Forget the Euler continuity (the law has no other internal state)."""
         self._euler = None
 
-    def compute(self, q: np.ndarray, qd: np.ndarray, leader: LeaderMotion, wrench: np.ndarray,
-                force_desired: np.ndarray, wrench_frame: str = 'world') -> HybridOutput:
+    def compute(
+        self,
+        q: np.ndarray,
+        qd: np.ndarray,
+        leader: LeaderMotion,
+        wrench: np.ndarray,
+        force_desired: np.ndarray,
+        wrench_frame: str = 'world',
+    ) -> HybridOutput:
         """τ for the measured state. ``wrench`` is F in the world frame, or with
         ``wrench_frame='sensor'`` the wrist sensor's reading (wrench on the sensor, flange frame).
 
@@ -266,8 +292,16 @@ class HybridController:
         ja_dot_qdot = np.array((b0, b1, b2, e0, e1, e2))  # J̇_a q̇ = [J̇_v q̇; B^-1 (J̇_ω q̇ - Ḃ Θ̇)] (4.10)
         l0, l1, l2, l3, l4, l5 = leader.pose.tolist()
         pose = np.array((px, py, pz, phi, theta, psi))  # X (4.8)
-        x_e = np.array((l0 - px, l1 - py, l2 - pz,  # 4.21, angles wrapped to (-π, π]
-                        wrap_angle(l3 - phi), wrap_angle(l4 - theta), wrap_angle(l5 - psi)))
+        x_e = np.array(
+            (
+                l0 - px,
+                l1 - py,
+                l2 - pz,  # 4.21, angles wrapped to (-π, π]
+                wrap_angle(l3 - phi),
+                wrap_angle(l4 - theta),
+                wrap_angle(l5 - psi),
+            )
+        )
         force = _world_wrench(wrench, wrench_frame, placement)
         xd_e = leader.velocity - velocity  # 4.23
         f_e = force_desired - force  # 4.22

@@ -53,8 +53,15 @@ class StepInputs:
 class InputSynchroniser:
     """Buffers the follower controller's inputs by step and decides which step to compute next."""
 
-    def __init__(self, period: float, realtime: bool, measured_acceleration: bool, params: SafetyParams,
-                 drop: Callable[[str, str], None], max_pending: int = MAX_PENDING) -> None:
+    def __init__(
+        self,
+        period: float,
+        realtime: bool,
+        measured_acceleration: bool,
+        params: SafetyParams,
+        drop: Callable[[str, str], None],
+        max_pending: int = MAX_PENDING,
+    ) -> None:
         self.period = period
         self.period_ns = period_ns(period)
         self.realtime = realtime
@@ -87,8 +94,11 @@ class InputSynchroniser:
         self._store(self._leader, k, (q, qd), 'leader state')
         if not self.measured_acceleration:  # q̈_l,k = (q̇_l,k - q̇_l,k-1) / T, zero for the first state
             prev = self._previous_leader
-            acc = (qd - prev[1]) / ((k - prev[0]) * self.period) if prev is not None and k > prev[0] \
+            acc = (
+                (qd - prev[1]) / ((k - prev[0]) * self.period)
+                if prev is not None and k > prev[0]
                 else np.zeros(len(qd))
+            )
             self._previous_leader = (k, qd)
             self._store(self._leader_acc, k, acc, 'leader acceleration')
         self._leader_complete(k, now_ns)
@@ -123,11 +133,17 @@ class InputSynchroniser:
         (``alive``): the watchdog must not keep an input stale because its samples arrive just after the
         step they belong to was computed without them."""
         ns = k * self.period_ns
-        step_of(ns, self.period_ns, what, reference=self._reference.current(now_ns),
-                max_lead=self.params.max_lead_periods)
+        step_of(
+            ns, self.period_ns, what, reference=self._reference.current(now_ns), max_lead=self.params.max_lead_periods
+        )
         try:
-            step_of(ns, self.period_ns, what, last=self.last_leader_k if leader else self.last_k,
-                    allow_equal=leader and self.realtime)
+            step_of(
+                ns,
+                self.period_ns,
+                what,
+                last=self.last_leader_k if leader else self.last_k,
+                allow_equal=leader and self.realtime,
+            )
         except MessageError:
             self._mark(alive, k, now_ns)
             raise
@@ -218,8 +234,9 @@ class InputSynchroniser:
             has_wrench = k in self._wrench
             if not (has_leader and has_wrench):
                 k_new = pending[-1]
-                if ((not has_leader and not self.stale('leader', now_ns, k_new))
-                        or (not has_wrench and not self.stale('wrench', now_ns, k_new))):
+                if (not has_leader and not self.stale('leader', now_ns, k_new)) or (
+                    not has_wrench and not self.stale('wrench', now_ns, k_new)
+                ):
                     return None  # waiting: the normal lockstep case
                 if k < k_new:  # superseded by newer follower states: answer the newest one
                     self._abandon(k_new)
@@ -241,8 +258,10 @@ class InputSynchroniser:
     def _abandon(self, k_new: int) -> None:
         for j in [j for j in self._follower if j < k_new]:
             del self._follower[j]
-            self._drop('unsynchronised', f'follower state for step {j} abandoned: its inputs are stale and '
-                                         f'step {k_new} is newer')
+            self._drop(
+                'unsynchronised',
+                f'follower state for step {j} abandoned: its inputs are stale and step {k_new} is newer',
+            )
         self.last_k = k_new - 1
         for buffer in (self._wrench, self._leader, self._leader_acc):
             for j in [j for j in buffer if j < k_new]:
@@ -258,8 +277,7 @@ class InputSynchroniser:
         for buffer in (self._follower, self._wrench):
             for j in [j for j in buffer if j <= k]:
                 if j != k:
-                    self._drop('unsynchronised', f'follower input for step {j} never synchronised '
-                                                 f'(step {k} computed)')
+                    self._drop('unsynchronised', f'follower input for step {j} never synchronised (step {k} computed)')
                 del buffer[j]
         if kl is None:
             return
@@ -270,6 +288,5 @@ class InputSynchroniser:
                         del buffer[j]
                     continue
                 if j != kl:
-                    self._drop('unsynchronised', f'leader input for step {j} never synchronised '
-                                                 f'(step {kl} computed)')
+                    self._drop('unsynchronised', f'leader input for step {j} never synchronised (step {kl} computed)')
                 del buffer[j]

@@ -61,14 +61,27 @@ from hybrid_follower.safety_params import SafetyParams
 from hybrid_follower.safety_params import check_safety_parameter as check_safety_parameter
 from hybrid_follower.safety_params import safety_params_from as safety_params_from
 
-FLAGS: tuple[str, ...] = ('leader_stale', 'wrench_stale', 'state_stale', 'kinematic_singularity',
-                          'euler_singularity', 'force_limit', 'non_finite', 'saturated')
+FLAGS: tuple[str, ...] = (
+    'leader_stale',
+    'wrench_stale',
+    'state_stale',
+    'kinematic_singularity',
+    'euler_singularity',
+    'force_limit',
+    'non_finite',
+    'saturated',
+)
 FLAG = {name: 1 << i for i, name in enumerate(FLAGS)}
 """Bit of each flag in a step's flag word (reported by name in the ``flags`` key of ``/diagnostics``)."""
 
 MODE_HYBRID, MODE_OVERRIDE, MODE_POSITION, MODE_FAULT, MODE_SAFE = 0, 1, 2, 3, 4
-MODES = {MODE_HYBRID: 'hybrid', MODE_OVERRIDE: 'override', MODE_POSITION: 'position', MODE_FAULT: 'fault',
-         MODE_SAFE: 'safe'}
+MODES = {
+    MODE_HYBRID: 'hybrid',
+    MODE_OVERRIDE: 'override',
+    MODE_POSITION: 'position',
+    MODE_FAULT: 'fault',
+    MODE_SAFE: 'safe',
+}
 
 
 def flag_names(flags: int) -> list[str]:
@@ -76,6 +89,7 @@ def flag_names(flags: int) -> list[str]:
 
 
 # --- one step --------------------------------------------------------------------------------
+
 
 @dataclass
 class StepOutput:
@@ -122,8 +136,15 @@ class SafeController:
     bookkeeping that later steps fall back to.
     """
 
-    def __init__(self, model: ArmModel, config: HybridConfig, observer: LeaderObserver, limits: np.ndarray | None,
-                 params: SafetyParams = _DEFAULT_PARAMS, period: float | None = None) -> None:
+    def __init__(
+        self,
+        model: ArmModel,
+        config: HybridConfig,
+        observer: LeaderObserver,
+        limits: np.ndarray | None,
+        params: SafetyParams = _DEFAULT_PARAMS,
+        period: float | None = None,
+    ) -> None:
         """``period``: the control period the comparison laws' integrators use (default 10 ms)."""
         self.model = model
         self.period = period
@@ -155,8 +176,9 @@ class SafeController:
     def _law(self, controller: str, damping: float) -> HybridController:
         key = (controller, damping)
         if key not in self._laws:
-            self._laws[key] = make_controller(self.model, replace(self.config, controller=controller,
-                                                                  jacobian_damping=damping), period=self.period)
+            self._laws[key] = make_controller(
+                self.model, replace(self.config, controller=controller, jacobian_damping=damping), period=self.period
+            )
         return self._laws[key]
 
     def _compute(self, law: HybridController, *args, **kwargs) -> HybridOutput:
@@ -175,7 +197,7 @@ class SafeController:
         guard holds exactly when J J^T - σ_s² I is not positive definite (its Cholesky fails)."""
         jac = self.model.jacobian(self._data, q)
         gram = np.dot(jac, jac.T)
-        gram.flat[::7] -= self.params.min_singular_value ** 2
+        gram.flat[::7] -= self.params.min_singular_value**2
         self._llt.compute(gram)
         return self._llt.info() != eigenpy.ComputationInfo.Success
 
@@ -187,8 +209,15 @@ class SafeController:
         return abs(math.cos(theta)) >= self.params.euler_guard_cos
 
     # --- the step ---------------------------------------------------------------------------
-    def step(self, q: np.ndarray, qd: np.ndarray, leader_state: tuple[np.ndarray, np.ndarray, np.ndarray] | None,
-             wrench: np.ndarray | None, force_desired: np.ndarray, override: bool = False) -> StepOutput:
+    def step(
+        self,
+        q: np.ndarray,
+        qd: np.ndarray,
+        leader_state: tuple[np.ndarray, np.ndarray, np.ndarray] | None,
+        wrench: np.ndarray | None,
+        force_desired: np.ndarray,
+        override: bool = False,
+    ) -> StepOutput:
         """One control step. ``leader_state`` = (q_l, q̇_l, q̈_l) or None (stale), ``wrench`` = the
         sensor reading (sensor frame) or None (stale), ``force_desired`` = F_d(t) (override applied)."""
         s = _Step(force_desired, wrench is not None, self.config.controller != 'position')
@@ -199,8 +228,9 @@ class SafeController:
         self._bookkeeping(s, q)
         return self._output(s, force_desired, override)
 
-    def _leader_reference(self, s: _Step, leader_state: tuple[np.ndarray, np.ndarray, np.ndarray] | None,
-                          override: bool) -> None:
+    def _leader_reference(
+        self, s: _Step, leader_state: tuple[np.ndarray, np.ndarray, np.ndarray] | None, override: bool
+    ) -> None:
         """1. X_l, Ẋ_l, Ẍ_l from the leader sample, or (missing, Euler band, non-finite) the last
         synchronized pose at rest, with the F_d used then unless an override sets it."""
         if leader_state is None:
@@ -257,7 +287,7 @@ class SafeController:
         s.damping = self.config.jacobian_damping
         if p.min_singular_value > 0 and self.near_singular(q):
             s.flags |= FLAG['kinematic_singularity']
-            s.damping = max(s.damping, p.min_singular_value ** 2)
+            s.damping = max(s.damping, p.min_singular_value**2)
         if not s.wrench_ok:
             s.flags |= FLAG['wrench_stale']
         s.joint_hold = s.leader is None  # no synchronized pose yet
@@ -311,11 +341,21 @@ class SafeController:
             force_pose = self.force_pose
             assert force_pose is not None  # the plan holds the joints if there never was a wrench
             s_f = self.config.effective_selection_force.astype(bool)
-            reference = LeaderMotion(np.where(s_f, force_pose, leader.pose), np.where(s_f, 0.0, leader.velocity),
-                                     np.where(s_f, 0.0, leader.acceleration))
+            reference = LeaderMotion(
+                np.where(s_f, force_pose, leader.pose),
+                np.where(s_f, 0.0, leader.velocity),
+                np.where(s_f, 0.0, leader.acceleration),
+            )
             return self._compute(self._law('position', s.damping), q, qd, reference, np.zeros(6), s.force_desired)
-        return self._compute(self._law(self.config.controller, s.damping), q, qd, leader,
-                             wrench if s.wrench_ok else np.zeros(6), s.force_desired, wrench_frame='sensor')
+        return self._compute(
+            self._law(self.config.controller, s.damping),
+            q,
+            qd,
+            leader,
+            wrench if s.wrench_ok else np.zeros(6),
+            s.force_desired,
+            wrench_frame='sensor',
+        )
 
     def _bookkeeping(self, s: _Step, q: np.ndarray) -> None:
         """5. What later steps fall back to (the last synchronized leader pose and F_d, the pose at the
@@ -338,8 +378,14 @@ class SafeController:
 
     def _output(self, s: _Step, force_desired: np.ndarray, override: bool) -> StepOutput:
         """The step's result: the command, the mode and the errors (NaN where the law did not give the command)."""
-        nominal = (s.torque is not None and not s.joint_hold and not s.leader_held and not s.fallback_force_axes
-                   and s.force_desired is force_desired and s.damping == self.config.jacobian_damping)
+        nominal = (
+            s.torque is not None
+            and not s.joint_hold
+            and not s.leader_held
+            and not s.fallback_force_axes
+            and s.force_desired is force_desired
+            and s.damping == self.config.jacobian_damping
+        )
         if s.torque is None:
             mode = MODE_FAULT
         elif not nominal:
@@ -353,5 +399,6 @@ class SafeController:
         else:
             x_e, xd_e = s.result.pose_error, s.result.velocity_error
             f_e, force = (s.result.force_error, s.result.force) if s.wrench_ok else (_NAN6, _NAN6)
-        return StepOutput(s.torque, mode, s.flags, x_e, xd_e, f_e, force, np.asarray(s.force_desired, dtype=float),
-                          nominal)
+        return StepOutput(
+            s.torque, mode, s.flags, x_e, xd_e, f_e, force, np.asarray(s.force_desired, dtype=float), nominal
+        )

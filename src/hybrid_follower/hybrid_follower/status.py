@@ -50,8 +50,11 @@ def steps_key(flag: str) -> str:
 
 
 DIAGNOSTIC_KEYS: tuple[str, ...] = (
-    ('step', 'mode', 'flags', 'dropped') + tuple(dropped_key(r) for r in DROP_REASONS)
-    + tuple(steps_key(f) for f in FLAGS) + ('leader_age_s', 'wrench_age_s'))
+    ('step', 'mode', 'flags', 'dropped')
+    + tuple(dropped_key(r) for r in DROP_REASONS)
+    + tuple(steps_key(f) for f in FLAGS)
+    + ('leader_age_s', 'wrench_age_s')
+)
 """The keys of a follower's diagnostic values, in the order they are published."""
 
 
@@ -103,14 +106,21 @@ class StatusReport:
 
     def same_state(self, other: StatusReport | None) -> bool:
         """Mode, flags and every counter equal (the step and the ages may differ)."""
-        return (other is not None and (self.mode, self.flags) == (other.mode, other.flags)
-                and dict(self.dropped_by_reason) == dict(other.dropped_by_reason)
-                and dict(self.flag_steps) == dict(other.flag_steps))
+        return (
+            other is not None
+            and (self.mode, self.flags) == (other.mode, other.flags)
+            and dict(self.dropped_by_reason) == dict(other.dropped_by_reason)
+            and dict(self.flag_steps) == dict(other.flag_steps)
+        )
 
     def values(self) -> list[tuple[str, str]]:
         """(key, value) pairs in :data:`DIAGNOSTIC_KEYS` order."""
-        out = [('step', str(self.step)), ('mode', MODES[self.mode]), ('flags', FLAG_SEPARATOR.join(self.flag_names)),
-               ('dropped', str(self.dropped))]
+        out = [
+            ('step', str(self.step)),
+            ('mode', MODES[self.mode]),
+            ('flags', FLAG_SEPARATOR.join(self.flag_names)),
+            ('dropped', str(self.dropped)),
+        ]
         out += [(dropped_key(r), str(self.dropped_by_reason[r])) for r in DROP_REASONS]
         out += [(steps_key(f), str(self.flag_steps[f])) for f in FLAGS]
         out += [('leader_age_s', repr(float(self.leader_age_s))), ('wrench_age_s', repr(float(self.wrench_age_s)))]
@@ -123,9 +133,14 @@ class StatusReport:
         if missing:
             raise ValueError(f'diagnostic values lack {missing}')
         try:
-            return cls(int(values['step']), MODE_BY_NAME[values['mode']], flag_bits(values['flags']),
-                       {r: int(values[dropped_key(r)]) for r in DROP_REASONS},
-                       {f: int(values[steps_key(f)]) for f in FLAGS},
-                       float(values['leader_age_s']), float(values['wrench_age_s']))
+            return cls(
+                int(values['step']),
+                MODE_BY_NAME[values['mode']],
+                flag_bits(values['flags']),
+                {r: int(values[dropped_key(r)]) for r in DROP_REASONS},
+                {f: int(values[steps_key(f)]) for f in FLAGS},
+                float(values['leader_age_s']),
+                float(values['wrench_age_s']),
+            )
         except KeyError as exc:
             raise ValueError(f'diagnostic values: unknown mode or flag {exc}') from None

@@ -48,8 +48,13 @@ def set_twist(twist: Any, values: np.ndarray) -> None:
 
 def diagnostic_status(report: StatusReport, name: str, hardware_id: str) -> DiagnosticStatus:
     """One follower's ``DiagnosticStatus`` for ``report``."""
-    return DiagnosticStatus(level=bytes([report.level]), name=name, message=report.message, hardware_id=hardware_id,
-                            values=[KeyValue(key=k, value=v) for k, v in report.values()])
+    return DiagnosticStatus(
+        level=bytes([report.level]),
+        name=name,
+        message=report.message,
+        hardware_id=hardware_id,
+        values=[KeyValue(key=k, value=v) for k, v in report.values()],
+    )
 
 
 class StatusPublisher:
@@ -87,8 +92,13 @@ class StatusPublisher:
     def step(self, k: int, out: StepOutput, leader_age_s: float, wrench_age_s: float) -> None:
         """Step k was computed: its typed status, and its report when mode, flags or a counter changed."""
         stamp = step_stamp(k, self._period)
-        values = {FORCE.name: out.force, FORCE_DESIRED.name: out.force_desired, FORCE_ERROR.name: out.force_error,
-                  POSE_ERROR.name: out.pose_error, VELOCITY_ERROR.name: out.velocity_error}
+        values = {
+            FORCE.name: out.force,
+            FORCE_DESIRED.name: out.force_desired,
+            FORCE_ERROR.name: out.force_error,
+            POSE_ERROR.name: out.pose_error,
+            VELOCITY_ERROR.name: out.velocity_error,
+        }
         for name, (pub, msg, target, fill) in self._typed.items():
             msg.header.stamp = stamp
             fill(target, values[name])
@@ -115,8 +125,12 @@ class StatusPublisher:
         msg.header.stamp = step_stamp(max(report.step, 0), self._period)
         msg.status = [diagnostic_status(report, self.name, self.hardware_id)]
         self._diagnostics.publish(msg)
-        self._published_state = (report.mode, report.flags, tuple(report.dropped_by_reason.values()),
-                                 tuple(report.flag_steps.values()))
+        self._published_state = (
+            report.mode,
+            report.flags,
+            tuple(report.dropped_by_reason.values()),
+            tuple(report.flag_steps.values()),
+        )
 
     def flush(self, timeout_s: float = 1.0) -> None:
         """Node shutdown: the final report (so a bag holds the final counters), then wait (bounded)

@@ -47,6 +47,7 @@ _ZERO6 = np.zeros(6)
 
 # --- the equations --------------------------------------------------------------------------------
 
+
 def force_error(force_desired: np.ndarray, force: np.ndarray) -> np.ndarray:
     """F_e = F_d - F (4.22)."""
     return force_desired - force
@@ -80,8 +81,16 @@ def joint_torque(terms: ArmTerms, state: TaskState, u: np.ndarray, force: np.nda
 
 # --- the law --------------------------------------------------------------------------------------
 
-def hybrid_law(terms: ArmTerms, qd: np.ndarray, leader: LeaderMotion, force: np.ndarray, force_desired: np.ndarray,
-               config: HybridConfig, previous_euler: np.ndarray | None = None) -> HybridOutput:
+
+def hybrid_law(
+    terms: ArmTerms,
+    qd: np.ndarray,
+    leader: LeaderMotion,
+    force: np.ndarray,
+    force_desired: np.ndarray,
+    config: HybridConfig,
+    previous_euler: np.ndarray | None = None,
+) -> HybridOutput:
     """τ of 4.29-4.32 at one measured state.
 
     ``terms`` are the model terms at (q, q̇), ``force`` is F (world frame), ``previous_euler`` the Θ
@@ -95,15 +104,24 @@ def hybrid_law(terms: ArmTerms, qd: np.ndarray, leader: LeaderMotion, force: np.
     f_e = force_error(force_desired, force)  # 4.22
     xd_e = velocity_error(leader.velocity, state.velocity)  # 4.23
     w = mobility_tensor(state.analytical_jacobian, terms.mass_matrix, terms.jacobian)  # 4.17
-    u = task_input(s_p, alpha_p(leader.acceleration, xd_e, x_e, g.K_pd, g.K_pp),  # 4.30, 4.31
-                   s_f, alpha_f(w, f_e, state.velocity, g.K_fp, g.K_fd))  # 4.32
+    u = task_input(
+        s_p,
+        alpha_p(leader.acceleration, xd_e, x_e, g.K_pd, g.K_pp),  # 4.30, 4.31
+        s_f,
+        alpha_f(w, f_e, state.velocity, g.K_fp, g.K_fd),
+    )  # 4.32
     fed_forward = _ZERO6 if config.controller == 'position' else force  # pure position mode ignores F
     tau = joint_torque(terms, state, u, fed_forward, config.jacobian_damping)  # 4.29
     return HybridOutput(tau, state.pose, state.velocity, x_e, xd_e, f_e, u, force, mobility=w)
 
 
-def leader_motion(terms: ArmTerms, qd: np.ndarray, qdd: np.ndarray, previous_euler: np.ndarray | None = None,
-                  min_cos_theta: float = MIN_COS_THETA) -> LeaderMotion:
+def leader_motion(
+    terms: ArmTerms,
+    qd: np.ndarray,
+    qdd: np.ndarray,
+    previous_euler: np.ndarray | None = None,
+    min_cos_theta: float = MIN_COS_THETA,
+) -> LeaderMotion:
     """X_l, Ẋ_l = J_a q̇_l, Ẍ_l = J_a q̈_l + J̇_a q̇_l (4.8-4.10) from the leader's measured joint state
     (``terms`` at (q_l, q̇_l); leader base = world frame)."""
     state = task_state(terms, qd, previous_euler, min_cos_theta)
@@ -122,13 +140,15 @@ def world_force(wrench: np.ndarray, rotation: np.ndarray, wrench_frame: str = 'w
 
 # --- the controller and observer interfaces -------------------------------------------------------
 
+
 class ThesisLaw:
     """:func:`hybrid_law` with the :class:`hybrid_follower.hybrid.HybridController` interface."""
 
     def __init__(self, model: ArmModel, config: HybridConfig) -> None:
         if config.controller not in CONTROLLERS:
-            raise ConfigError(f'follower.controller: {config.controller!r} is not the thesis law; '
-                              f'expected one of {list(CONTROLLERS)}')
+            raise ConfigError(
+                f'follower.controller: {config.controller!r} is not the thesis law; expected one of {list(CONTROLLERS)}'
+            )
         self.model = model
         self.data = model.new_data()
         self.config = config
@@ -138,12 +158,26 @@ class ThesisLaw:
         """Forget the Euler continuity (the law has no other internal state)."""
         self.previous_euler = None
 
-    def compute(self, q: np.ndarray, qd: np.ndarray, leader: LeaderMotion, wrench: np.ndarray,
-                force_desired: np.ndarray, wrench_frame: str = 'world') -> HybridOutput:
+    def compute(
+        self,
+        q: np.ndarray,
+        qd: np.ndarray,
+        leader: LeaderMotion,
+        wrench: np.ndarray,
+        force_desired: np.ndarray,
+        wrench_frame: str = 'world',
+    ) -> HybridOutput:
         """τ for the measured state; ``wrench`` in ``wrench_frame`` (see :func:`world_force`)."""
         terms = self.model.terms(self.data, q, qd)
-        out = hybrid_law(terms, qd, leader, world_force(wrench, terms.rotation, wrench_frame), force_desired,
-                         self.config, self.previous_euler)
+        out = hybrid_law(
+            terms,
+            qd,
+            leader,
+            world_force(wrench, terms.rotation, wrench_frame),
+            force_desired,
+            self.config,
+            self.previous_euler,
+        )
         self.previous_euler = out.pose[3:]
         return out
 

@@ -64,10 +64,17 @@ class LeaderNode(CountsDrops, FlushesLoopTiming, Node):
         self._drops = DropCounter(self.get_logger())
         self._states = StateInput(period_ns(self.period), clock_mode == 'realtime', self.joint_names, self._drops)
         self.saturated = 0
-        self._sub = self.create_subscription(JOINT_STATES.msg_type, JOINT_STATES.name, self._on_state,
-                                             JOINT_STATES.reader_profile(CONTROLLER, clock_mode))
-        self._timing = (LoopTimingPublisher(self, CONTROLLER_FIELDS, CONTROLLER_LOOP_TIMING.name)
-                        if clock_mode == 'realtime' else None)
+        self._sub = self.create_subscription(
+            JOINT_STATES.msg_type,
+            JOINT_STATES.name,
+            self._on_state,
+            JOINT_STATES.reader_profile(CONTROLLER, clock_mode),
+        )
+        self._timing = (
+            LoopTimingPublisher(self, CONTROLLER_FIELDS, CONTROLLER_LOOP_TIMING.name)
+            if clock_mode == 'realtime'
+            else None
+        )
         self._command = JointStateWriter(self.joint_names)
         # created last: a matched command publisher is what the clock_node start-up takes as 'controller up'
         self._pub = self.create_publisher(JOINT_COMMAND.msg_type, JOINT_COMMAND.name, JOINT_COMMAND.profile)

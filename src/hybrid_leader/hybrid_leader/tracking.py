@@ -29,10 +29,11 @@ class TrackingGains:
     def from_dict(cls, data: object, key: str = 'leader.gains') -> TrackingGains:
         data = as_mapping(data, key)
         check_keys(data, key, {'K_p', 'K_d'}, {'jacobian_damping'})
-        return cls(as_vector(data['K_p'], f'{key}.K_p', 6, positive=True),
-                   as_vector(data['K_d'], f'{key}.K_d', 6, positive=True),
-                   as_positive(data.get('jacobian_damping', JACOBIAN_DAMPING), f'{key}.jacobian_damping',
-                               allow_zero=True))
+        return cls(
+            as_vector(data['K_p'], f'{key}.K_p', 6, positive=True),
+            as_vector(data['K_d'], f'{key}.K_d', 6, positive=True),
+            as_positive(data.get('jacobian_damping', JACOBIAN_DAMPING), f'{key}.jacobian_damping', allow_zero=True),
+        )
 
 
 class TrackingController:

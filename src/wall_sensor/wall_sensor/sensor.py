@@ -38,11 +38,13 @@ class SensorConfig:
         frame_id = data.get('frame_id', 'follower_ft_sensor')
         if not isinstance(frame_id, str) or not frame_id:
             raise ConfigError(f'{key}.frame_id: expected a non-empty string, got {frame_id!r}')
-        return cls(frame_id,
-                   as_vector(data.get('noise_std', [0.0] * 6), f'{key}.noise_std', 6, positive=True, allow_zero=True),
-                   as_vector(data.get('bias', [0.0] * 6), f'{key}.bias', 6),
-                   as_positive(data.get('cutoff_hz', 0.0), f'{key}.cutoff_hz', allow_zero=True),
-                   as_int(data.get('seed', 0), f'{key}.seed', 0))
+        return cls(
+            frame_id,
+            as_vector(data.get('noise_std', [0.0] * 6), f'{key}.noise_std', 6, positive=True, allow_zero=True),
+            as_vector(data.get('bias', [0.0] * 6), f'{key}.bias', 6),
+            as_positive(data.get('cutoff_hz', 0.0), f'{key}.cutoff_hz', allow_zero=True),
+            as_int(data.get('seed', 0), f'{key}.seed', 0),
+        )
 
 
 def world_to_sensor(wrench_world: np.ndarray, rotation: np.ndarray) -> np.ndarray:
@@ -58,8 +60,9 @@ def sensor_to_world(wrench_sensor: np.ndarray, rotation: np.ndarray) -> np.ndarr
 class ForceTorqueSensor:
     """Samples the follower's contact wrench at the flange, in the sensor frame."""
 
-    def __init__(self, model: ArmModel, wall: Wall, config: SensorConfig = SensorConfig(),
-                 sample_period: float = 0.01) -> None:
+    def __init__(
+        self, model: ArmModel, wall: Wall, config: SensorConfig = SensorConfig(), sample_period: float = 0.01
+    ) -> None:
         self.model = model
         self.data = model.new_data()
         self.wall = wall

@@ -63,17 +63,20 @@ class WallSensorNode(CountsDrops, FlushesLoopTiming, Node):
             scenario = load_sensor_setup(scenario_file)
         self.period = scenario.control_period
         self.frame_id = scenario.sensor.frame_id
-        self.sensor = ForceTorqueSensor(ArmModel(scenario.robot), Wall(scenario.wall), scenario.sensor,
-                                        scenario.control_period)
+        self.sensor = ForceTorqueSensor(
+            ArmModel(scenario.robot), Wall(scenario.wall), scenario.sensor, scenario.control_period
+        )
         self._drops = DropCounter(self.get_logger())
         self._states = StateInput(period_ns(self.period), clock_mode == 'realtime', self.joint_names, self._drops)
         self._out = WrenchStamped()
         self._out.header.frame_id = self.frame_id
         self._pub = self.create_publisher(WRENCH.msg_type, WRENCH.name, WRENCH.profile)
-        self._timing = (LoopTimingPublisher(self, CONTROLLER_FIELDS, SENSOR_LOOP_TIMING.name)
-                        if clock_mode == 'realtime' else None)
-        self._sub = self.create_subscription(JOINT_STATES.msg_type, JOINT_STATES.name, self._on_state,
-                                             JOINT_STATES.reader_profile(SENSOR, clock_mode))
+        self._timing = (
+            LoopTimingPublisher(self, CONTROLLER_FIELDS, SENSOR_LOOP_TIMING.name) if clock_mode == 'realtime' else None
+        )
+        self._sub = self.create_subscription(
+            JOINT_STATES.msg_type, JOINT_STATES.name, self._on_state, JOINT_STATES.reader_profile(SENSOR, clock_mode)
+        )
         self.get_logger().info(f'wrist sensor ready (frame {self.frame_id!r})')
 
     @property

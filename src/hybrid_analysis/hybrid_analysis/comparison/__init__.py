@@ -19,5 +19,17 @@ from hybrid_analysis.comparison.metrics import comparison_metrics
 from hybrid_analysis.comparison.report import write_report
 from hybrid_analysis.comparison.runner import run_matrix, simulate
 
-__all__ = ['CASES', 'CONTROLLER_ORDER', 'QUICK_CASES', 'Case', 'case_scenario', 'comparison_metrics', 'main',
-           'margin_table', 'normal_axis_spectral_radius', 'run_matrix', 'simulate', 'write_report']
+__all__ = [
+    'CASES',
+    'CONTROLLER_ORDER',
+    'QUICK_CASES',
+    'Case',
+    'case_scenario',
+    'comparison_metrics',
+    'main',
+    'margin_table',
+    'normal_axis_spectral_radius',
+    'run_matrix',
+    'simulate',
+    'write_report',
+]

@@ -47,6 +47,7 @@ def _spring_damper(k: float) -> Callable[[dict[str, Any]], None]:
     def apply(src: dict[str, Any]) -> None:
         _set(src, 'wall.model', 'spring_damper')
         _set(src, 'wall.spring_damper', {'stiffness': k, 'damping': DEFAULT_DAMPING})
+
     return apply
 
 
@@ -60,6 +61,7 @@ def _wall_shift(delta: float | None = None, percent: float | None = None) -> Cal
             _set(src, 'wall.position', y + delta)
         else:
             raise ValueError('_wall_shift: give delta [m] or percent')
+
     return apply
 
 
@@ -68,6 +70,7 @@ def _noise(sigma: float, lpf: bool) -> Callable[[dict[str, Any]], None]:
         _set(src, 'sensor.noise_std', [sigma, sigma, sigma, 0.0, 0.0, 0.0])
         _set(src, 'sensor.cutoff_hz', LPF_HZ if lpf else 0.0)
         _set(src, 'sensor.seed', NOISE_SEED)
+
     return apply
 
 
@@ -75,6 +78,7 @@ def _friction(mu: float) -> Callable[[dict[str, Any]], None]:
     def apply(src: dict[str, Any]) -> None:
         _spring_damper(DEFAULT_STIFFNESS)(src)
         _set(src, 'wall.friction', mu)
+
     return apply
 
 
@@ -83,6 +87,7 @@ def _leader_lag(factor: float) -> Callable[[dict[str, Any]], None]:
         gains = src['leader']['gains']
         gains['K_p'] = [float(v) / factor for v in gains['K_p']]
         gains['K_d'] = [float(v) / factor for v in gains['K_d']]
+
     return apply
 
 
@@ -122,11 +127,20 @@ CASES: list[Case] = [
     Case('noise_1N_lpf', 'F/T noise', f'F/T noise σ = 1 N, {LPF_HZ:g} Hz low-pass', modify=_noise(1.0, True)),
     Case('mass_plus10', 'model mismatch', 'controller model masses +10 %', mass_scale=1.1),
     Case('mass_minus10', 'model mismatch', 'controller model masses −10 %', mass_scale=0.9),
-    Case('leader_acc_estimated', 'leader acceleration', 'leader q̈ estimated (backward difference)',
-         leader_acceleration='estimated'),
+    Case(
+        'leader_acc_estimated',
+        'leader acceleration',
+        'leader q̈ estimated (backward difference)',
+        leader_acceleration='estimated',
+    ),
     Case('friction_0.3', 'friction', 'wall friction μ = 0.3 (k = 1e4)', modify=_friction(0.3)),
-    Case('leader_lag', 'leader lag', 'leader gains / 4, its model 20 % light (lags its reference)',
-         modify=_leader_lag(4.0), leader_model_scale=0.8),
+    Case(
+        'leader_lag',
+        'leader lag',
+        'leader gains / 4, its model 20 % light (lags its reference)',
+        modify=_leader_lag(4.0),
+        leader_model_scale=0.8,
+    ),
 ]
 """Every case, in the order of the report's rows."""
 

@@ -44,18 +44,33 @@ from hybrid_analysis.comparison.runner import run_matrix
 def parse_args(argv: list[str] | None, root: Path) -> argparse.Namespace:
     """The command line; default folders below ``root`` (the repository for scripts/compare.py)."""
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument('--mode', choices=('headless', 'lockstep'), default='headless',
-                   help='headless (default): in-process loop; lockstep: the ROS node graph where possible')
-    p.add_argument('--quick', action='store_true',
-                   help=f'small subset: every controller on {", ".join(QUICK_CASES)}, {QUICK_DURATION_S:g} s')
+    p.add_argument(
+        '--mode',
+        choices=('headless', 'lockstep'),
+        default='headless',
+        help='headless (default): in-process loop; lockstep: the ROS node graph where possible',
+    )
+    p.add_argument(
+        '--quick',
+        action='store_true',
+        help=f'small subset: every controller on {", ".join(QUICK_CASES)}, {QUICK_DURATION_S:g} s',
+    )
     p.add_argument('--controllers', default=None, help=f'comma-separated subset of {", ".join(CONTROLLER_ORDER)}')
     p.add_argument('--cases', default=None, help='comma-separated subset of: ' + ', '.join(c.name for c in CASES))
     p.add_argument('--duration', type=float, default=None, help='override every scenario duration [s]')
-    p.add_argument('--out', type=Path, default=None,
-                   help='report folder (default: report/; with --quick: runs/compare-quick/, so a smoke run '
-                        'never overwrites the committed report)')
-    p.add_argument('--cache', type=Path, default=root / 'runs' / 'compare_cache',
-                   help='per-run JSON cache folder (default: runs/compare_cache/)')
+    p.add_argument(
+        '--out',
+        type=Path,
+        default=None,
+        help='report folder (default: report/; with --quick: runs/compare-quick/, so a smoke run '
+        'never overwrites the committed report)',
+    )
+    p.add_argument(
+        '--cache',
+        type=Path,
+        default=root / 'runs' / 'compare_cache',
+        help='per-run JSON cache folder (default: runs/compare_cache/)',
+    )
     p.add_argument('--jobs', type=int, default=1, help='parallel worker processes for headless runs (default 1)')
     p.add_argument('--force', action='store_true', help='ignore the cache and re-run everything')
     p.add_argument('--list', action='store_true', help='list cases and controllers and exit')
@@ -83,8 +98,12 @@ def _select(args: argparse.Namespace) -> tuple[list[str], list[Case]] | str:
 def _write_summary(records: list[dict[str, Any]], cache: Path, quick: bool) -> Path:
     """Every record without its time series and configuration: ``summary[-quick].json`` in the cache folder."""
     summary = cache / ('summary-quick.json' if quick else 'summary.json')
-    summary.write_text(json.dumps([{k: v for k, v in r.items() if k not in ('series', 'config')} for r in records],
-                                  indent=1, default=str) + '\n')
+    summary.write_text(
+        json.dumps(
+            [{k: v for k, v in r.items() if k not in ('series', 'config')} for r in records], indent=1, default=str
+        )
+        + '\n'
+    )
     return summary
 
 
@@ -110,8 +129,11 @@ def main(argv: list[str] | None = None, root: Path | None = None) -> int:
     duration = args.duration if args.duration is not None else (QUICK_DURATION_S if args.quick else None)
     if args.mode == 'lockstep' and args.jobs > 1:
         print('note: lockstep runs one graph at a time (--jobs ignored)', file=sys.stderr)
-    print(f'{len(cases)} cases x {len(controllers)} controllers = {len(cases) * len(controllers)} runs '
-          f'({args.mode}); cache {args.cache}; gains {controllers_file()}', file=sys.stderr)
+    print(
+        f'{len(cases)} cases x {len(controllers)} controllers = {len(cases) * len(controllers)} runs '
+        f'({args.mode}); cache {args.cache}; gains {controllers_file()}',
+        file=sys.stderr,
+    )
     records = run_matrix(cases, controllers, duration, args.mode, args.cache, max(1, args.jobs), args.force)
     out = args.out or (root / 'runs' / 'compare-quick' if args.quick else root / 'report')
     report = write_report(records, cases, controllers, out, raw, args.quick, duration, args.mode)

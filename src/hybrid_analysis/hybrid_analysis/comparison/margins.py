@@ -25,17 +25,21 @@ INTEGRAL_LAWS = ('yoshikawa', 'raibert_craig', 'parallel')
 """The laws with a force integrator (its state z enters their normal-axis loop)."""
 
 MARGIN_ROWS: tuple[tuple[str, float | None, float, float, float | None], ...] = (
-    ('default wall, F = 10 N', None, 10.0, 1.0, 1.0), ('default wall, F = 20 N', None, 20.0, 1.0, 1.0),
+    ('default wall, F = 10 N', None, 10.0, 1.0, 1.0),
+    ('default wall, F = 20 N', None, 20.0, 1.0, 1.0),
     ('default wall, 20 N, model masses −10 %', None, 20.0, 0.9, 1.0),
     (f'default wall, 20 N, {LPF_HZ:g} Hz low-pass', None, 20.0, 1.0, None),
-    ('spring wall k = 1e3, d = 50', 1e3, 20.0, 1.0, 1.0), ('spring wall k = 1e4, d = 50', 1e4, 20.0, 1.0, 1.0),
-    ('spring wall k = 1e5, d = 50', 1e5, 20.0, 1.0, 1.0))
+    ('spring wall k = 1e3, d = 50', 1e3, 20.0, 1.0, 1.0),
+    ('spring wall k = 1e4, d = 50', 1e4, 20.0, 1.0, 1.0),
+    ('spring wall k = 1e5, d = 50', 1e5, 20.0, 1.0, 1.0),
+)
 """The margin table's rows: (label, spring-wall k or None for the default wall, F_d, model mass scale,
 filter coefficient α or None for the :data:`~hybrid_analysis.comparison.cases.LPF_HZ` low-pass)."""
 
 
-def normal_axis_command(law: str, p: dict[str, Any], w: float, s: float, y: float, v: float, f: float,
-                        z: float) -> float:
+def normal_axis_command(
+    law: str, p: dict[str, Any], w: float, s: float, y: float, v: float, f: float, z: float
+) -> float:
     """The law's held normal-axis acceleration command u_k at penetration y, velocity v, filtered force f and
     force integral z (the part through the controller's inverse dynamics scaled by s = M_hat / M; the
     measured-force cancellation J^T F gives + w f where a law has it; admittance = impedance here, ideal
@@ -55,8 +59,16 @@ def normal_axis_command(law: str, p: dict[str, Any], w: float, s: float, y: floa
     raise ValueError(law)
 
 
-def normal_axis_spectral_radius(law: str, p: dict[str, Any], w: float, k: float, d: float, period: float,
-                                model_scale: float = 1.0, alpha: float = 1.0) -> float:
+def normal_axis_spectral_radius(
+    law: str,
+    p: dict[str, Any],
+    w: float,
+    k: float,
+    d: float,
+    period: float,
+    model_scale: float = 1.0,
+    alpha: float = 1.0,
+) -> float:
     """Spectral radius of the normal-axis loop linearised at a contact equilibrium (< 1: stable).
 
     Plant between samples: the exact ZOH (Φ, Γ) of ÿ = u_k - w (k y + d ẏ) (module docstring); the
@@ -95,8 +107,9 @@ def _tuning_point() -> tuple[float, float, WallConfig]:
     """(w at the tuning pose, control period, the default wall) of config/controllers.yaml's tuning rule."""
     tune = tuning_inputs()
     sc = load_scenario(tune['scenario'])
-    rule = tuning_rule(ArmModel(sc.robot), sc, np.array(tune['contact_pose_guess'], dtype=float),
-                       float(tune['integral_fraction']))
+    rule = tuning_rule(
+        ArmModel(sc.robot), sc, np.array(tune['contact_pose_guess'], dtype=float), float(tune['integral_fraction'])
+    )
     return rule['w'], sc.control_period, sc.wall
 
 
@@ -106,11 +119,17 @@ def margin_table(controllers: list[str]) -> list[str]:
     alpha = 1.0 - math.exp(-2 * math.pi * LPF_HZ * period)
     laws = [c for c in controllers if c != 'position']
     params = {c: controller_parameters(case_scenario(CASES[1], c, None).follower.control) for c in laws}
-    lines = ['## Linear sampled-data check of the normal axis', '',
-             'Spectral radius of the normal-axis loop linearised at the contact equilibrium (T = 10 ms, w = '
-             f'{w:.4f} 1/kg at the tuning pose; < 1 stable; model in `normal_axis_spectral_radius`). Impedance and '
-             'admittance are evaluated at their own equilibrium force (they press harder than F_d on the default '
-             'wall).', '', '| condition | ' + ' | '.join(laws) + ' |', '|---|' + '---|' * len(laws)]
+    lines = [
+        '## Linear sampled-data check of the normal axis',
+        '',
+        'Spectral radius of the normal-axis loop linearised at the contact equilibrium (T = 10 ms, w = '
+        f'{w:.4f} 1/kg at the tuning pose; < 1 stable; model in `normal_axis_spectral_radius`). Impedance and '
+        'admittance are evaluated at their own equilibrium force (they press harder than F_d on the default '
+        'wall).',
+        '',
+        '| condition | ' + ' | '.join(laws) + ' |',
+        '|---|' + '---|' * len(laws),
+    ]
     for label, k_sd, f_d, scale, alph in MARGIN_ROWS:
         cells = []
         for law in laws:

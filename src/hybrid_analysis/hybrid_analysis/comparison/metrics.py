@@ -37,8 +37,14 @@ STABLE_MAX_TANGENTIAL_M = 0.05
 STABLE_MAX_FORCE_N = 500.0
 """A stable run keeps |F_n| below this after settling [N]."""
 
-BASE_KEYS = ('first_contact_time_s', 'peak_impact_force_N', 'peak_force_N', 'contact_fraction_after_first_contact',
-             'rms_position_error_m', 'force_error_rms_N')
+BASE_KEYS = (
+    'first_contact_time_s',
+    'peak_impact_force_N',
+    'peak_force_N',
+    'contact_fraction_after_first_contact',
+    'rms_position_error_m',
+    'force_error_rms_N',
+)
 """The figures of :func:`~hybrid_analysis.analysis.compute_metrics` the comparison keeps."""
 
 
@@ -53,13 +59,16 @@ def _axes(scenario: Scenario) -> tuple[int, list[int]]:
     return n, [i for i in range(3) if i != n]
 
 
-def _normal_force_errors(t: np.ndarray, f_n: np.ndarray, f_dn: np.ndarray, late: np.ndarray,
-                         scenario: Scenario) -> dict[str, float | None]:
+def _normal_force_errors(
+    t: np.ndarray, f_n: np.ndarray, f_dn: np.ndarray, late: np.ndarray, scenario: Scenario
+) -> dict[str, float | None]:
     """RMS and max of F_d - F_n, settled and outside the step transients."""
     keep = late & outside_step_transients(t, scenario.follower.force_reference.step_times)
     f_err = (f_dn - f_n)[keep]
-    return {'normal_force_rms_error_N': _rms(f_err),
-            'normal_force_max_error_N': float(np.max(np.abs(f_err))) if f_err.size else None}
+    return {
+        'normal_force_rms_error_N': _rms(f_err),
+        'normal_force_max_error_N': float(np.max(np.abs(f_err))) if f_err.size else None,
+    }
 
 
 def _synchronisation(ts: np.ndarray, scenario: Scenario, late: np.ndarray) -> dict[str, float | None]:
@@ -75,12 +84,13 @@ def _synchronisation(ts: np.ndarray, scenario: Scenario, late: np.ndarray) -> di
         'tangential_sync_rms_m': _rms(tan[late]),
         'tangential_sync_max_m': float(tan_norm[late].max()) if late.any() else None,
         'orientation_rms_rad': _rms(err[late][:, 3:]),
-        'leader_lag_rms_m': _rms((xd - ts[:, COL['xl']:COL['xl'] + 3])[late][:, tangential]),
+        'leader_lag_rms_m': _rms((xd - ts[:, COL['xl'] : COL['xl'] + 3])[late][:, tangential]),
     }
 
 
-def _first_contact_response(t: np.ndarray, f_n: np.ndarray, f_dn: np.ndarray,
-                            scenario: Scenario) -> dict[str, float | None]:
+def _first_contact_response(
+    t: np.ndarray, f_n: np.ndarray, f_dn: np.ndarray, scenario: Scenario
+) -> dict[str, float | None]:
     """First contact (F_n ≥ 10 % of F_d), the overshoot within the impact window and the settling time."""
     overshoot = settling = contact_time = None
     positive = f_dn > 0
@@ -102,8 +112,11 @@ def _first_contact_response(t: np.ndarray, f_n: np.ndarray, f_dn: np.ndarray,
         elif outside[-1] < seg_idx[-1]:
             settling = float(t[outside[-1] + 1] - t0)
         contact_time = float(t0)
-    return {'force_contact_time_s': contact_time, 'first_contact_overshoot_pct': overshoot,
-            'force_settling_time_s': settling}  # settling None: never settled before the next step / the end
+    return {
+        'force_contact_time_s': contact_time,
+        'first_contact_overshoot_pct': overshoot,
+        'force_settling_time_s': settling,
+    }  # settling None: never settled before the next step / the end
 
 
 def _verdict(ts: np.ndarray, f_n: np.ndarray, late: np.ndarray, tangential_max: float | None) -> dict[str, Any]:
@@ -111,9 +124,16 @@ def _verdict(ts: np.ndarray, f_n: np.ndarray, late: np.ndarray, tangential_max: 
     finite = bool(np.all(np.isfinite(ts)))
     peak_late = float(np.max(np.abs(f_n[late]))) if late.any() else 0.0
     stable = bool(finite and (tangential_max or 0.0) < STABLE_MAX_TANGENTIAL_M and peak_late < STABLE_MAX_FORCE_N)
-    reason = None if stable else (
-        'non-finite' if not finite else f'bounds exceeded after {SETTLING_TIME_S:g} s (tangential max '
-        f'{tangential_max:.3g} m, |F_n| max {peak_late:.3g} N)')
+    reason = (
+        None
+        if stable
+        else (
+            'non-finite'
+            if not finite
+            else f'bounds exceeded after {SETTLING_TIME_S:g} s (tangential max '
+            f'{tangential_max:.3g} m, |F_n| max {peak_late:.3g} N)'
+        )
+    )
     return {'finite': finite, 'stable': stable, 'unstable_reason': reason}
 
 
@@ -129,8 +149,9 @@ def comparison_metrics(ts: np.ndarray, scenario: Scenario) -> dict[str, Any]:
     out.update(_synchronisation(ts, scenario, late))
     out.update(_first_contact_response(t, f_n, f_dn, scenario))
     positive = f_dn > 0
-    out['contact_loss_fraction'] = (float(np.mean(f_n[late & positive] < CONTACT_LOSS_FORCE_N))
-                                    if (late & positive).any() else None)
+    out['contact_loss_fraction'] = (
+        float(np.mean(f_n[late & positive] < CONTACT_LOSS_FORCE_N)) if (late & positive).any() else None
+    )
     out.update(_verdict(ts, f_n, late, out['tangential_sync_max_m']))
     return out
 
@@ -143,5 +164,10 @@ def series(ts: np.ndarray, scenario: Scenario, every: int = 2) -> dict[str, list
 
     def r(a: np.ndarray) -> list[float | None]:
         return [float(f'{v:.6g}') if math.isfinite(v) else None for v in a[sl]]
-    return {'t': r(ts[:, COL['t']]), 'f_n': r(ts[:, COL['fx'] + n]), 'f_d': r(ts[:, COL['fdx'] + n]),
-            'e_tan': r(np.linalg.norm(err[:, tangential], axis=1))}
+
+    return {
+        't': r(ts[:, COL['t']]),
+        'f_n': r(ts[:, COL['fx'] + n]),
+        'f_d': r(ts[:, COL['fdx'] + n]),
+        'e_tan': r(np.linalg.norm(err[:, tangential], axis=1)),
+    }

@@ -73,8 +73,9 @@ def _force_sync_figure(by: Records, controllers: list[str], nominal: str, style:
     return _save(fig, img_dir / f'force_sync_{nominal}.png')
 
 
-def _perturbation_figure(by: Records, controllers: list[str], cases: list[Case], picks: list[str], style: _Style,
-                         img_dir: Path) -> str:
+def _perturbation_figure(
+    by: Records, controllers: list[str], cases: list[Case], picks: list[str], style: _Style, img_dir: Path
+) -> str:
     """2. normal force in the perturbation families that change the contact most."""
     import matplotlib.pyplot as plt
 
@@ -90,8 +91,11 @@ def _perturbation_figure(by: Records, controllers: list[str], cases: list[Case],
         ax.set_ylim(-2, 60)
         ax.set_ylabel('$F_y$ [N]')
         missing = [c for c in controllers if _series(by, case, c) is None]
-        ax.set_title(next(cs.label for cs in cases if cs.name == case)
-                     + (f' (diverged: {", ".join(missing)})' if missing else ''), fontsize=9)
+        ax.set_title(
+            next(cs.label for cs in cases if cs.name == case)
+            + (f' (diverged: {", ".join(missing)})' if missing else ''),
+            fontsize=9,
+        )
         ax.grid(True, alpha=0.3)
     axes[0, 0].legend(handles=style.handles, fontsize=7, ncol=4, loc='upper left')
     axes[-1, 0].set_xlabel('t [s]')
@@ -125,10 +129,12 @@ def _error_map_figure(by: Records, controllers: list[str], cases: list[Case], im
     return _save(fig, img_dir / 'force_error_map.png')
 
 
-def plot_comparison(records: list[dict[str, Any]], controllers: list[str], img_dir: Path,
-                    cases: list[Case]) -> list[str]:
+def plot_comparison(
+    records: list[dict[str, Any]], controllers: list[str], img_dir: Path, cases: list[Case]
+) -> list[str]:
     """Write the figures into ``img_dir``; their file names, in the order the report shows them."""
     import matplotlib
+
     matplotlib.use('Agg')
 
     img_dir.mkdir(parents=True, exist_ok=True)

@@ -36,13 +36,31 @@ from hybrid_analysis.comparison.metrics import comparison_metrics, series
 CACHE_VERSION = 1
 """Bumped when the layout of a cached record changes (old records are then ignored)."""
 
-SOURCE_PACKAGES = ('hybrid_common', 'arm_sim', 'wall_sensor', 'hybrid_leader', 'hybrid_follower', 'hybrid_bringup',
-                   'hybrid_analysis')
+SOURCE_PACKAGES = (
+    'hybrid_common',
+    'arm_sim',
+    'wall_sensor',
+    'hybrid_leader',
+    'hybrid_follower',
+    'hybrid_bringup',
+    'hybrid_analysis',
+)
 """The packages whose pure code a headless run depends on (their modules enter the cache key)."""
 
-ROS_ONLY = ('_node.py', 'qos.py', 'stamps.py', 'conversions.py', 'inputs.py', 'parameters.py',
-            'loop_timing_publisher.py', 'node_runner.py', 'recorder.py', 'graph_runner.py', 'bag_analysis.py',
-            'bag_repair.py')
+ROS_ONLY = (
+    '_node.py',
+    'qos.py',
+    'stamps.py',
+    'conversions.py',
+    'inputs.py',
+    'parameters.py',
+    'loop_timing_publisher.py',
+    'node_runner.py',
+    'recorder.py',
+    'graph_runner.py',
+    'bag_analysis.py',
+    'bag_repair.py',
+)
 """File-name endings of the ROS glue a headless run never executes (left out of the cache key)."""
 
 ENGINE_DIR = 'hybrid_analysis/comparison/'
@@ -93,16 +111,23 @@ def _jsonable(obj: Any) -> Any:
     return obj
 
 
-def run_key(case: Case, controller: str, duration: float | None, mode: str,
-            fingerprint: str) -> tuple[str, dict[str, Any]]:
+def run_key(
+    case: Case, controller: str, duration: float | None, mode: str, fingerprint: str
+) -> tuple[str, dict[str, Any]]:
     """(cache key, the configuration it hashes) of one run."""
     scenario = case_scenario(case, controller, duration)
     config = {
-        'version': CACHE_VERSION, 'mode': mode, 'case': case.name, 'controller': controller,
-        'scenario': scenario.source, 'robot': Path(scenario.robot_file).read_text(),
+        'version': CACHE_VERSION,
+        'mode': mode,
+        'case': case.name,
+        'controller': controller,
+        'scenario': scenario.source,
+        'robot': Path(scenario.robot_file).read_text(),
         'params': controller_parameters(scenario.follower.control),
-        'mass_scale': case.mass_scale, 'leader_acceleration': case.leader_acceleration,
-        'leader_model_scale': case.leader_model_scale, 'code': fingerprint,
+        'mass_scale': case.mass_scale,
+        'leader_acceleration': case.leader_acceleration,
+        'leader_model_scale': case.leader_model_scale,
+        'code': fingerprint,
     }
     blob = json.dumps(_jsonable(config), sort_keys=True, default=str)
     return hashlib.sha256(blob.encode()).hexdigest()[:24], config
@@ -112,16 +137,20 @@ def _follower_node_uses_factory() -> bool:
     """Does the follower node (or the safety wrapper it builds its law with) call make_controller()?"""
     spec = importlib.util.find_spec('hybrid_follower')
     folders = [Path(f) for f in (spec.submodule_search_locations or [])] if spec else []
-    return any(p.exists() and 'make_controller' in p.read_text()
-               for pkg in folders for p in (pkg / 'follower_node.py', pkg / 'safety.py'))
+    return any(
+        p.exists() and 'make_controller' in p.read_text()
+        for pkg in folders
+        for p in (pkg / 'follower_node.py', pkg / 'safety.py')
+    )
 
 
 def _headless_timeseries(case: Case, scenario: Any) -> np.ndarray:
     model = scaled_model(scenario, case.mass_scale) if case.mass_scale != 1.0 else None
     sim = HeadlessSimulation(scenario, controller_model=model, leader_acceleration=case.leader_acceleration)
     if case.leader_model_scale != 1.0:  # a computed-torque leader with an exact model never lags
-        sim.leader_controller = TrackingController(scaled_model(scenario, case.leader_model_scale),
-                                                   scenario.leader.trajectory, scenario.leader.gains)
+        sim.leader_controller = TrackingController(
+            scaled_model(scenario, case.leader_model_scale), scenario.leader.trajectory, scenario.leader.gains
+        )
     return sim.run()
 
 
@@ -149,13 +178,17 @@ def simulate(case_name: str, controller: str, duration: float | None, mode: str,
                 return {**record, 'status': 'not_available', 'reason': reason}
             from hybrid_analysis.analysis import read_timeseries_csv
             from hybrid_analysis.pipeline import run_graph
+
             out = Path(work_dir) / f'{case.name}-{controller}'
             run_graph(scenario, out, mode=mode, plots=False)
             ts = read_timeseries_csv(out / 'timeseries.csv')
     except (PlantDivergedError, EulerSingularityError, FloatingPointError) as exc:
-        return {**record, 'status': 'unstable', 'wall_time_s': time.perf_counter() - t0,
-                'metrics': {'stable': False, 'finite': False,
-                            'unstable_reason': f'{type(exc).__name__}: {exc}'}}
+        return {
+            **record,
+            'status': 'unstable',
+            'wall_time_s': time.perf_counter() - t0,
+            'metrics': {'stable': False, 'finite': False, 'unstable_reason': f'{type(exc).__name__}: {exc}'},
+        }
     record['wall_time_s'] = time.perf_counter() - t0
     metrics = comparison_metrics(ts, scenario)
     record.update(status='ok' if metrics['stable'] else 'unstable', metrics=metrics, series=series(ts, scenario))
@@ -216,8 +249,15 @@ def _store(job: Job, record: dict[str, Any], results: dict[str, dict[str, Any]])
     results[key] = record
 
 
-def run_matrix(cases: list[Case], controllers: list[str], duration: float | None, mode: str, cache_dir: Path,
-               jobs: int, force: bool = False) -> list[dict[str, Any]]:
+def run_matrix(
+    cases: list[Case],
+    controllers: list[str],
+    duration: float | None,
+    mode: str,
+    cache_dir: Path,
+    jobs: int,
+    force: bool = False,
+) -> list[dict[str, Any]]:
     """Every (case, law) record, from the cache where its key matches, else run (``jobs`` processes, headless)."""
     cache_dir.mkdir(parents=True, exist_ok=True)
     fingerprint = code_fingerprint()
@@ -240,8 +280,16 @@ def run_matrix(cases: list[Case], controllers: list[str], duration: float | None
     else:
         for job in pending:
             case, c = job[0], job[1]
-            _store(job, _safe_result(lambda: simulate(case.name, c, duration, mode, work_dir),  # noqa: B023
-                                     case, c, mode), results)
+            _store(
+                job,
+                _safe_result(
+                    lambda: simulate(case.name, c, duration, mode, work_dir),  # noqa: B023
+                    case,
+                    c,
+                    mode,
+                ),
+                results,
+            )
             progress.update(f'{case.name}/{c}', results[job[2]]['status'])
     return [results[key] for _, _, key, _, _ in todo]
 
@@ -253,5 +301,10 @@ def _safe_result(call: Callable[[], dict[str, Any]], case: Case, controller: str
         return {'case': case.name, 'controller': controller, 'mode': mode, 'status': 'error', 'reason': str(exc)}
     except Exception as exc:  # a bug, not a result: keep the matrix going but say so loudly
         traceback.print_exc()
-        return {'case': case.name, 'controller': controller, 'mode': mode, 'status': 'error',
-                'reason': f'{type(exc).__name__}: {exc}'}
+        return {
+            'case': case.name,
+            'controller': controller,
+            'mode': mode,
+            'status': 'error',
+            'reason': f'{type(exc).__name__}: {exc}',
+        }

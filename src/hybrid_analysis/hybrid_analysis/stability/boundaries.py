@@ -21,13 +21,13 @@ from hybrid_analysis.stability.model import (
 from hybrid_analysis.stability.wall import DEFAULT_RHO0, DEFAULT_RHO_MIN, repulsive_linearisation
 
 
-def _rho(w: float, kfp: float, kfd: float, k: float, d: float, period: float, delay: int,
-         delay_state: bool) -> float:
+def _rho(w: float, kfp: float, kfd: float, k: float, d: float, period: float, delay: int, delay_state: bool) -> float:
     return spectral_radius(force_axis_discrete_matrix(w, kfp, kfd, k, d, period, delay, delay_state))
 
 
-def _first_crossing(fn: Callable[[float], float], lo: float, hi: float, points: int = 400,
-                    iterations: int = 80) -> float | None:
+def _first_crossing(
+    fn: Callable[[float], float], lo: float, hi: float, points: int = 400, iterations: int = 80
+) -> float | None:
     """Smallest x in [lo, hi] (log-spaced scan, then bisection in log x) with fn(x) >= 1.
 
     None if fn < 1 on the whole scan; ``lo`` itself if fn(lo) >= 1.
@@ -50,9 +50,17 @@ def _first_crossing(fn: Callable[[float], float], lo: float, hi: float, points: 
     return None
 
 
-def max_stable_stiffness(w: float, kfp: float, kfd: float, damping: float = 0.0,
-                         period: float = DEFAULT_PERIOD, delay_steps: int = 0, delay_state: bool = False,
-                         k_lo: float = 1e-3, k_hi: float = 1e12) -> float | None:
+def max_stable_stiffness(
+    w: float,
+    kfp: float,
+    kfd: float,
+    damping: float = 0.0,
+    period: float = DEFAULT_PERIOD,
+    delay_steps: int = 0,
+    delay_state: bool = False,
+    k_lo: float = 1e-3,
+    k_hi: float = 1e12,
+) -> float | None:
     """Largest wall stiffness k [N/m] for which the sampled force axis is stable (spectral radius < 1).
 
     The stable set of k, starting from k -> 0+, is scanned on a log grid and its first boundary is
@@ -71,8 +79,9 @@ def max_stable_stiffness(w: float, kfp: float, kfd: float, damping: float = 0.0,
     return 0.0 if kmax == k_lo else kmax
 
 
-def approximate_max_stiffness(w: float, kfp: float, kfd: float, damping: float = 0.0,
-                              period: float = DEFAULT_PERIOD) -> float:
+def approximate_max_stiffness(
+    w: float, kfp: float, kfd: float, damping: float = 0.0, period: float = DEFAULT_PERIOD
+) -> float:
     """Rule of thumb for the delay-free sampled loop: k_max ≈ 2 (K_fd / (w (K_fp - 1)) + d) / T.
 
     Derivation: the wall's own spring w k and damper w d act continuously (and passively); what is
@@ -91,9 +100,18 @@ def approximate_max_stiffness(w: float, kfp: float, kfd: float, damping: float =
     return 2.0 * (kfd / (w * (kfp - 1.0)) + d) / period
 
 
-def max_stable_force(w: float, kfp: float, kfd: float, eta: float, rho0: float = DEFAULT_RHO0,
-                     rho_min: float = DEFAULT_RHO_MIN, period: float = DEFAULT_PERIOD, delay_steps: int = 0,
-                     delay_state: bool = False, f_hi: float = 1e4) -> float | None:
+def max_stable_force(
+    w: float,
+    kfp: float,
+    kfd: float,
+    eta: float,
+    rho0: float = DEFAULT_RHO0,
+    rho_min: float = DEFAULT_RHO_MIN,
+    period: float = DEFAULT_PERIOD,
+    delay_steps: int = 0,
+    delay_state: bool = False,
+    f_hi: float = 1e4,
+) -> float | None:
     """Largest operating force [N] at which the repulsive field's linearisation is still stable.
 
     k_loc grows monotonically with the force (the equilibrium moves toward the wall), so the
@@ -117,9 +135,17 @@ def max_stable_force(w: float, kfp: float, kfd: float, eta: float, rho0: float =
     return math.sqrt(lo * hi)
 
 
-def gain_margin(w: float, kfp: float, kfd: float, stiffness: float, damping: float = 0.0,
-                period: float = DEFAULT_PERIOD, delay_steps: int = 0, delay_state: bool = False,
-                factor_hi: float = 1e6) -> float | None:
+def gain_margin(
+    w: float,
+    kfp: float,
+    kfd: float,
+    stiffness: float,
+    damping: float = 0.0,
+    period: float = DEFAULT_PERIOD,
+    delay_steps: int = 0,
+    delay_state: bool = False,
+    factor_hi: float = 1e6,
+) -> float | None:
     """Factor g by which K_fp can be multiplied before the sampled force axis becomes unstable.
 
     g < 1 means the given point is already unstable (then g is the factor to *reduce* K_fp by to

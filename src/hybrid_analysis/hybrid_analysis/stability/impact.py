@@ -21,10 +21,19 @@ from hybrid_analysis.stability.model import (
 from hybrid_analysis.stability.wall import ContactSpec
 
 
-def simulate_force_axis(w: float, kfp: float, kfd: float, contact: ContactSpec,
-                        force_desired: Callable[[float], float] | float, duration: float,
-                        delta0: float, velocity0: float = 0.0, period: float = DEFAULT_PERIOD,
-                        delay_steps: int = 0, substeps: int = 20) -> dict[str, np.ndarray]:
+def simulate_force_axis(
+    w: float,
+    kfp: float,
+    kfd: float,
+    contact: ContactSpec,
+    force_desired: Callable[[float], float] | float,
+    duration: float,
+    delta0: float,
+    velocity0: float = 0.0,
+    period: float = DEFAULT_PERIOD,
+    delay_steps: int = 0,
+    substeps: int = 20,
+) -> dict[str, np.ndarray]:
     """The reduced 1-D sampled-data loop with the real (unilateral / nonlinear) wall.
 
     ÿ = v_k - w F(δ, ẏ) between samples (RK4, ``substeps`` per period), v_k as in the module
@@ -59,15 +68,15 @@ def simulate_force_axis(w: float, kfp: float, kfd: float, contact: ContactSpec,
             a2 = acc(delta + 0.5 * h * vel, vel + 0.5 * h * a1)
             a3 = acc(delta + 0.5 * h * (vel + 0.5 * h * a1), vel + 0.5 * h * a2)
             a4 = acc(delta + h * (vel + 0.5 * h * a2), vel + h * a3)
-            delta, vel = (delta + h * vel + h * h / 6.0 * (a1 + a2 + a3),
-                          vel + h / 6.0 * (a1 + 2 * a2 + 2 * a3 + a4))
+            delta, vel = (delta + h * vel + h * h / 6.0 * (a1 + a2 + a3), vel + h / 6.0 * (a1 + 2 * a2 + 2 * a3 + a4))
         if not (math.isfinite(delta) and math.isfinite(vel)):
             raise ArithmeticError('simulate_force_axis: state became non-finite')
     return {'t': t_out, 'delta': d_out, 'velocity': v_out, 'force': f_out}
 
 
-def impact_first_sample_force(w: float, contact_speed: float, stiffness: float, damping: float,
-                              period: float = DEFAULT_PERIOD, points: int = 200) -> float:
+def impact_first_sample_force(
+    w: float, contact_speed: float, stiffness: float, damping: float, period: float = DEFAULT_PERIOD, points: int = 200
+) -> float:
     """Largest spring_damper force during the first control period after touching the wall.
 
     Until the next sample the controller still holds the free-space command (at terminal speed
@@ -81,9 +90,17 @@ def impact_first_sample_force(w: float, contact_speed: float, stiffness: float, 
     return float(max(damping * v0, *(row @ plant_discretisation(w, stiffness, damping, tau)[0] @ x0 for tau in taus)))
 
 
-def impact_peak_force(w: float, kfp: float, kfd: float, contact: ContactSpec, force_desired: float,
-                      period: float = DEFAULT_PERIOD, delay_steps: int = 0, phases: int = 10,
-                      duration: float = 1.0) -> tuple[float, float]:
+def impact_peak_force(
+    w: float,
+    kfp: float,
+    kfd: float,
+    contact: ContactSpec,
+    force_desired: float,
+    period: float = DEFAULT_PERIOD,
+    delay_steps: int = 0,
+    phases: int = 10,
+    duration: float = 1.0,
+) -> tuple[float, float]:
     """(min, max) over the contact phase of the peak force when the reduced sampled loop arrives at
     terminal free-space speed (:func:`approach_speed`) and hits the wall.
 
@@ -95,7 +112,8 @@ def impact_peak_force(w: float, kfp: float, kfd: float, contact: ContactSpec, fo
     start = -(contact.rho0 if contact.model == 'repulsive' else 0.0) - 0.02
     peaks = []
     for phase in np.arange(phases) / phases:
-        r = simulate_force_axis(w, kfp, kfd, contact, force_desired, duration, start - phase * v0 * period, v0,
-                                period, delay_steps)
+        r = simulate_force_axis(
+            w, kfp, kfd, contact, force_desired, duration, start - phase * v0 * period, v0, period, delay_steps
+        )
         peaks.append(float(r['force'].max()))
     return min(peaks), max(peaks)

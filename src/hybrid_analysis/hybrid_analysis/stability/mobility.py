@@ -42,8 +42,9 @@ def mobility_along_normal(model: Any, q: np.ndarray, axis: int | Sequence[float]
     return float(n @ jv @ np.linalg.solve(terms.mass_matrix, jv.T) @ n)
 
 
-def contact_configuration(scenario: Any, contact: ContactSpec | None = None,
-                          operating_force: float = DEFAULT_FORCE) -> tuple[np.ndarray, np.ndarray, int]:
+def contact_configuration(
+    scenario: Any, contact: ContactSpec | None = None, operating_force: float = DEFAULT_FORCE
+) -> tuple[np.ndarray, np.ndarray, int]:
     """(q, pose, axis): IK of the leader's reference pose at t = 0, moved along the wall normal to the
     equilibrium of the linearised wall at the operating force (δ* = F/k, or ρ* in front for repulsive).
 
@@ -66,8 +67,9 @@ def contact_configuration(scenario: Any, contact: ContactSpec | None = None,
     return q, pose, axis
 
 
-def scenario_mobility(name: str, contact: ContactSpec | None = None,
-                      operating_force: float = DEFAULT_FORCE) -> tuple[float, np.ndarray, np.ndarray]:
+def scenario_mobility(
+    name: str, contact: ContactSpec | None = None, operating_force: float = DEFAULT_FORCE
+) -> tuple[float, np.ndarray, np.ndarray]:
     """(w, q, pose) at the contact configuration of a scenario (see :func:`contact_configuration`)."""
     from arm_sim.model import ArmModel
     from hybrid_bringup.scenario import load_scenario
@@ -77,9 +79,13 @@ def scenario_mobility(name: str, contact: ContactSpec | None = None,
     return mobility_along_normal(ArmModel(scenario.robot), q, axis), q, pose
 
 
-def mobility_along_trajectory(name: str, duration: float | None = None, samples: int = 200,
-                              contact: ContactSpec | None = None,
-                              operating_force: float = DEFAULT_FORCE) -> dict[str, np.ndarray]:
+def mobility_along_trajectory(
+    name: str,
+    duration: float | None = None,
+    samples: int = 200,
+    contact: ContactSpec | None = None,
+    operating_force: float = DEFAULT_FORCE,
+) -> dict[str, np.ndarray]:
     """w(t) along a scenario's leader reference, each pose moved to the contact equilibrium along
     the normal and solved by IK (warm-started), plus ẇ by central differences.
 

@@ -86,8 +86,7 @@ def expm(matrix: np.ndarray) -> np.ndarray:
     return out
 
 
-def force_axis_continuous_poles(w: float, kfp: float, kfd: float, stiffness: float,
-                                damping: float = 0.0) -> np.ndarray:
+def force_axis_continuous_poles(w: float, kfp: float, kfd: float, stiffness: float, damping: float = 0.0) -> np.ndarray:
     """Roots of s² + (K_fd + w K_fp d) s + w K_fp k = 0 (continuous force axis in contact).
 
     With k = 0 (free space) the roots are 0 and -K_fd: ẏ converges, y is an integrator.
@@ -121,10 +120,17 @@ def plant_discretisation(w: float, stiffness: float, damping: float, period: flo
     return e[:2, :2].copy(), e[:2, 2].copy()
 
 
-def force_axis_discrete_matrix(w: float, kfp: float, kfd: float, stiffness: float, damping: float = 0.0,
-                               period: float = DEFAULT_PERIOD, delay_steps: int = 0,
-                               delay_state: bool = False,
-                               plant: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
+def force_axis_discrete_matrix(
+    w: float,
+    kfp: float,
+    kfd: float,
+    stiffness: float,
+    damping: float = 0.0,
+    period: float = DEFAULT_PERIOD,
+    delay_steps: int = 0,
+    delay_state: bool = False,
+    plant: tuple[np.ndarray, np.ndarray] | None = None,
+) -> np.ndarray:
     """Closed-loop matrix of the sampled force axis on z_k = [x_k, x_{k-1}, ..., x_{k-D}], x = [δ, ẏ].
 
     x_{k+1} = Φ x_k + Γ v_k with v_k = w (1 - K_fp) (k δ + d ẏ)_{k-D} - K_fd ẏ_{k-D'} (+ the constant
@@ -143,11 +149,11 @@ def force_axis_discrete_matrix(w: float, kfp: float, kfd: float, stiffness: floa
     a[:2, :2] = phi
     force_row = w * (1.0 - kfp) * np.array([k, d])  # acts on x_{k-D}
     damp_row = -kfd * np.array([0.0, 1.0])  # acts on x_k or x_{k-D}
-    a[:2, 2 * delay:2 * delay + 2] += np.outer(gamma, force_row)
+    a[:2, 2 * delay : 2 * delay + 2] += np.outer(gamma, force_row)
     j = 2 * delay if delay_state else 0
-    a[:2, j:j + 2] += np.outer(gamma, damp_row)
+    a[:2, j : j + 2] += np.outer(gamma, damp_row)
     for i in range(delay):  # shift register x_{k-i} -> slot i + 1
-        a[2 * (i + 1):2 * (i + 2), 2 * i:2 * i + 2] = np.eye(2)
+        a[2 * (i + 1) : 2 * (i + 2), 2 * i : 2 * i + 2] = np.eye(2)
     return a
 
 
@@ -159,15 +165,23 @@ def spectral_radius(matrix: np.ndarray) -> float:
     return float(np.max(np.abs(np.linalg.eigvals(m))))
 
 
-def force_axis_discrete_poles(w: float, kfp: float, kfd: float, stiffness: float, damping: float = 0.0,
-                              period: float = DEFAULT_PERIOD, delay_steps: int = 0,
-                              delay_state: bool = False) -> np.ndarray:
+def force_axis_discrete_poles(
+    w: float,
+    kfp: float,
+    kfd: float,
+    stiffness: float,
+    damping: float = 0.0,
+    period: float = DEFAULT_PERIOD,
+    delay_steps: int = 0,
+    delay_state: bool = False,
+) -> np.ndarray:
     """Eigenvalues of :func:`force_axis_discrete_matrix`, sorted by decreasing modulus.
 
     The structural zeros of the delay line (z = 0) are included.
     """
-    ev = np.linalg.eigvals(force_axis_discrete_matrix(w, kfp, kfd, stiffness, damping, period, delay_steps,
-                                                      delay_state))
+    ev = np.linalg.eigvals(
+        force_axis_discrete_matrix(w, kfp, kfd, stiffness, damping, period, delay_steps, delay_state)
+    )
     return ev[np.argsort(-np.abs(ev), kind='stable')]
 
 
@@ -181,8 +195,9 @@ def approach_speed(w: float, kfp: float, kfd: float, force_desired: float) -> fl
     return w * check_positive(kfp, 'kfp') * float(force_desired) / check_positive(kfd, 'kfd')
 
 
-def settling_time(poles: Sequence[complex] | np.ndarray, period: float | None = None,
-                  band: float = SETTLING_BAND) -> float:
+def settling_time(
+    poles: Sequence[complex] | np.ndarray, period: float | None = None, band: float = SETTLING_BAND
+) -> float:
     """Time for the slowest mode to decay to ``band`` of its initial amplitude.
 
     ``period`` None: continuous poles, t_s = ln(1/band) / min(-Re s). Otherwise discrete poles

@@ -70,13 +70,21 @@ class ForceAxisReport:
             if isinstance(v, dict):
                 return {str(k): enc(x) for k, x in v.items()}
             return v
+
         return {k: enc(v) for k, v in asdict(self).items()}
 
 
-def analyse_force_axis(w: float, kfp: float = THESIS_KFP, kfd: float = THESIS_KFD,
-                       contact: ContactSpec | None = None, operating_force: float = DEFAULT_FORCE,
-                       period: float = DEFAULT_PERIOD, delay_steps: int = 0, delay_state: bool = False,
-                       w_source: str = 'given') -> ForceAxisReport:
+def analyse_force_axis(
+    w: float,
+    kfp: float = THESIS_KFP,
+    kfd: float = THESIS_KFD,
+    contact: ContactSpec | None = None,
+    operating_force: float = DEFAULT_FORCE,
+    period: float = DEFAULT_PERIOD,
+    delay_steps: int = 0,
+    delay_state: bool = False,
+    w_source: str = 'given',
+) -> ForceAxisReport:
     """Every figure the CLI prints, for one operating point."""
     contact = contact or ContactSpec()
     delay = check_delay(delay_steps)
@@ -95,15 +103,35 @@ def analyse_force_axis(w: float, kfp: float = THESIS_KFP, kfd: float = THESIS_KF
     except ArithmeticError:  # the reduced loop diverged (far outside the stable region)
         peak = None
     return ForceAxisReport(
-        w=float(w), w_source=w_source, kfp=float(kfp), kfd=float(kfd), contact=contact.model, stiffness=float(k),
-        damping=float(d), operating_force=float(operating_force), operating_penetration=float(delta_star),
-        period=float(period), delay_steps=delay, delay_state=delay_state,
-        continuous_poles=[complex(p) for p in cont], continuous_settling_time=settling_time(cont),
-        discrete_poles=[complex(z) for z in disc], spectral_radius=rho, stable=rho < 1.0,
-        discrete_settling_time=settling_time(disc, period), equivalent_continuous_poles=equivalent,
-        approach_speed=v0, k_max=kmax[delay],
-        gain_margin=gain_margin(w, kfp, kfd, k, d, period, delay, delay_state), k_max_by_delay=kmax,
+        w=float(w),
+        w_source=w_source,
+        kfp=float(kfp),
+        kfd=float(kfd),
+        contact=contact.model,
+        stiffness=float(k),
+        damping=float(d),
+        operating_force=float(operating_force),
+        operating_penetration=float(delta_star),
+        period=float(period),
+        delay_steps=delay,
+        delay_state=delay_state,
+        continuous_poles=[complex(p) for p in cont],
+        continuous_settling_time=settling_time(cont),
+        discrete_poles=[complex(z) for z in disc],
+        spectral_radius=rho,
+        stable=rho < 1.0,
+        discrete_settling_time=settling_time(disc, period),
+        equivalent_continuous_poles=equivalent,
+        approach_speed=v0,
+        k_max=kmax[delay],
+        gain_margin=gain_margin(w, kfp, kfd, k, d, period, delay, delay_state),
+        k_max_by_delay=kmax,
         k_max_rule_of_thumb=approximate_max_stiffness(w, kfp, kfd, d, period),
-        max_stable_force=(max_stable_force(w, kfp, kfd, contact.eta, contact.rho0, contact.rho_min, period, delay,
-                                           delay_state) if contact.model == 'repulsive' else None),
-        impact_first_sample_force=first, impact_peak_force_range=peak)
+        max_stable_force=(
+            max_stable_force(w, kfp, kfd, contact.eta, contact.rho0, contact.rho_min, period, delay, delay_state)
+            if contact.model == 'repulsive'
+            else None
+        ),
+        impact_first_sample_force=first,
+        impact_peak_force_range=peak,
+    )

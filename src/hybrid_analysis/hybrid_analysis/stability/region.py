@@ -17,22 +17,31 @@ from hybrid_analysis.stability.model import (
 from hybrid_analysis.stability.wall import DEFAULT_DAMPING, DEFAULT_STIFFNESS
 
 
-def stability_region_grid(w: float, kfd: float, damping: float, period: float, delay_steps: int,
-                          kfp_values: np.ndarray, k_values: np.ndarray) -> np.ndarray:
+def stability_region_grid(
+    w: float, kfd: float, damping: float, period: float, delay_steps: int, kfp_values: np.ndarray, k_values: np.ndarray
+) -> np.ndarray:
     """Spectral radius on a (k, K_fp) grid: out[i, j] for k_values[i], kfp_values[j]."""
     out = np.empty((len(k_values), len(kfp_values)))
     for i, k in enumerate(k_values):
         plant = plant_discretisation(w, k, damping, period)
         for j, kfp in enumerate(kfp_values):
-            out[i, j] = spectral_radius(force_axis_discrete_matrix(w, kfp, kfd, k, damping, period, delay_steps,
-                                                                   plant=plant))
+            out[i, j] = spectral_radius(
+                force_axis_discrete_matrix(w, kfp, kfd, k, damping, period, delay_steps, plant=plant)
+            )
     return out
 
 
-def plot_stability_region(path: str, w: float, kfd: float = THESIS_KFD, damping: float = DEFAULT_DAMPING,
-                          period: float = DEFAULT_PERIOD, delays: Sequence[int] = (0, 1),
-                          point: tuple[float, float] = (THESIS_KFP, DEFAULT_STIFFNESS),
-                          extra_points: Sequence[tuple[float, float, str]] = (), resolution: int = 90) -> None:
+def plot_stability_region(
+    path: str,
+    w: float,
+    kfd: float = THESIS_KFD,
+    damping: float = DEFAULT_DAMPING,
+    period: float = DEFAULT_PERIOD,
+    delays: Sequence[int] = (0, 1),
+    point: tuple[float, float] = (THESIS_KFP, DEFAULT_STIFFNESS),
+    extra_points: Sequence[tuple[float, float, str]] = (),
+    resolution: int = 90,
+) -> None:
     """PNG of the stable region over log K_fp x log k (one boundary per delay), thesis point marked."""
     import matplotlib
 
@@ -58,8 +67,11 @@ def plot_stability_region(path: str, w: float, kfd: float = THESIS_KFD, damping:
     ax.set_yscale('log')
     ax.set_xlabel('force gain $K_{fp}$ (y axis)')
     ax.set_ylabel('wall stiffness k [N/m]')
-    ax.set_title(f'Sampled force axis: stable region (shaded, delay {delays[0]})\n'
-                 f'w = {w:.4f} 1/kg, K_fd = {kfd:g}, d = {damping:g} N s/m, T = {period * 1e3:g} ms', fontsize=10)
+    ax.set_title(
+        f'Sampled force axis: stable region (shaded, delay {delays[0]})\n'
+        f'w = {w:.4f} 1/kg, K_fd = {kfd:g}, d = {damping:g} N s/m, T = {period * 1e3:g} ms',
+        fontsize=10,
+    )
     ax.grid(True, which='both', alpha=0.25)
     ax.legend(loc='lower left', fontsize=8)
     fig.tight_layout()

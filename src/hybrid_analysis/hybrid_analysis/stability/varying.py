@@ -38,8 +38,9 @@ def lyapunov_discrete(a: np.ndarray, q: np.ndarray | None = None) -> np.ndarray:
     return 0.5 * (p + p.T)
 
 
-def relative_rate_bound(w_min: float, w_max: float, kfp: float, kfd: float, stiffness: float,
-                        damping: float = 0.0, grid: int = 4000) -> float:
+def relative_rate_bound(
+    w_min: float, w_max: float, kfp: float, kfd: float, stiffness: float, damping: float = 0.0, grid: int = 4000
+) -> float:
     """Largest μ such that ẇ/w <= μ keeps the *continuous* force loop exponentially stable, for any
     w(t) in [w_min, w_max] [1/s].
 
@@ -62,9 +63,17 @@ def relative_rate_bound(w_min: float, w_max: float, kfp: float, kfd: float, stif
     return float(max(0.0, values.max()))
 
 
-def sampled_rate_bound(w_min: float, w_max: float, kfp: float, kfd: float, stiffness: float,
-                       damping: float = 0.0, period: float = DEFAULT_PERIOD, delay_steps: int = 0,
-                       samples: int = 21) -> float:
+def sampled_rate_bound(
+    w_min: float,
+    w_max: float,
+    kfp: float,
+    kfd: float,
+    stiffness: float,
+    damping: float = 0.0,
+    period: float = DEFAULT_PERIOD,
+    delay_steps: int = 0,
+    samples: int = 21,
+) -> float:
     """Largest change of w per control period that keeps the *sampled* loop exponentially stable,
     for any w_k in [w_min, w_max] (0.0 if a frozen loop in the range is unstable).
 
@@ -84,8 +93,9 @@ def sampled_rate_bound(w_min: float, w_max: float, kfp: float, kfd: float, stiff
     h = max(1e-8, 1e-5 * w_min)
     dp, an = 0.0, 0.0
     for w in np.linspace(w_min, w_max, samples):
-        mats = [scale @ force_axis_discrete_matrix(x, kfp, kfd, k, damping, period, delay) @ inv
-                for x in (w - h, w, w + h)]
+        mats = [
+            scale @ force_axis_discrete_matrix(x, kfp, kfd, k, damping, period, delay) @ inv for x in (w - h, w, w + h)
+        ]
         if max(spectral_radius(m) for m in mats) >= 1.0:
             return 0.0
         p_lo, p_hi = lyapunov_discrete(mats[0]), lyapunov_discrete(mats[2])

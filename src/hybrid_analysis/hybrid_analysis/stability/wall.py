@@ -31,8 +31,9 @@ DEFAULT_FORCE = 10.0
 """Operating force F_d [N]: the first F_d of const_step and circle_step (eq. 5.3)."""
 
 
-def repulsive_linearisation(force: float, eta: float, rho0: float = DEFAULT_RHO0,
-                            rho_min: float = DEFAULT_RHO_MIN) -> tuple[float, float]:
+def repulsive_linearisation(
+    force: float, eta: float, rho0: float = DEFAULT_RHO0, rho_min: float = DEFAULT_RHO_MIN
+) -> tuple[float, float]:
     """(ρ*, k_loc): the distance where the repulsive field gives ``force`` and its local stiffness -dF/dρ."""
     force = check_positive(force, 'force')
     eta = check_positive(eta, 'eta')
