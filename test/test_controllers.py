@@ -23,15 +23,8 @@ from hybrid_analysis.stability import mobility_along_normal
 from hybrid_bringup.headless import HeadlessSimulation
 from hybrid_bringup.scenario import load_scenario, scenario_from_dict
 from hybrid_common.config import ConfigError
-from hybrid_follower.controllers import (
-    LAWS,
-    BoundedIntegrator,
-    controller_parameters,
-    controllers_file,
-    make_controller,
-    tuning_inputs,
-    tuning_rule,
-)
+from hybrid_follower.controller_params import controller_parameters, controllers_file, tuning_inputs, tuning_rule
+from hybrid_follower.controllers import LAWS, BoundedIntegrator, make_controller
 from hybrid_follower.hybrid import ALL_CONTROLLERS, HybridController, LeaderMotion
 
 Q_CONTACT = np.array([3.14159265, -2.7369, 0.8489, 3.14159265, 2.8244, -1.5708])

@@ -17,7 +17,7 @@ from arm_sim.world import load_world
 from hybrid_common.config import ConfigError, as_mapping, check_keys
 from wall_sensor.sensor import SensorConfig
 
-from hybrid_follower.controllers import controller_parameters
+from hybrid_follower.controller_params import controller_parameters
 from hybrid_follower.force_reference import ForceProfile
 from hybrid_follower.hybrid import HybridConfig
 

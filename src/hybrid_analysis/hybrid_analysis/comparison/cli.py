@@ -33,7 +33,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from hybrid_follower.controllers import controllers_file
+from hybrid_follower.controller_params import controllers_file
 from hybrid_follower.hybrid import ALL_CONTROLLERS
 
 from hybrid_analysis.comparison.cases import CASES, CONTROLLER_ORDER, QUICK_CASES, QUICK_DURATION_S, Case

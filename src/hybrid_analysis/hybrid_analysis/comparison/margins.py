@@ -15,7 +15,7 @@ import numpy as np
 from arm_sim.contact import WallConfig
 from arm_sim.model import ArmModel
 from hybrid_bringup.scenario import load_scenario
-from hybrid_follower.controllers import controller_parameters, tuning_inputs, tuning_rule, wall_stiffness_at
+from hybrid_follower.controller_params import controller_parameters, tuning_inputs, tuning_rule, wall_stiffness_at
 
 from hybrid_analysis.comparison.cases import CASES, LPF_HZ, case_scenario
 from hybrid_analysis.stability.model import THESIS_KFD, THESIS_KFP, plant_discretisation

@@ -25,7 +25,7 @@ from arm_sim.ik import UnreachablePoseError
 from arm_sim.plant import PlantDivergedError
 from hybrid_bringup.headless import HeadlessSimulation
 from hybrid_common.config import ConfigError
-from hybrid_follower.controllers import controller_parameters
+from hybrid_follower.controller_params import controller_parameters
 from hybrid_leader.tracking import TrackingController
 
 from hybrid_analysis.comparison import cases as cases_module
@@ -58,6 +58,7 @@ ROS_ONLY = (
     'node_runner.py',
     'recorder.py',
     'graph_runner.py',
+    'processes.py',
     'bag_analysis.py',
     'bag_repair.py',
 )
