@@ -273,7 +273,8 @@ class HybridController:
         round-off apart): J_a is diag(I, B^-1) J as one 6x6 product; W K_fp F_e is J_a (M^-1 (J^T K_fp F_e))
         without forming W; u is built in place (S_p, S_f are 0/1, so regrouping S_f (a - K_fd Ẋ) as
         S_f a - (S_f K_fd) Ẋ is exact) and pure position mode skips α_f and J^T F; τ is one RNEA pass
-        M y + C q̇ + g with y = J_a^-1 (u - J̇_a q̇), then + J^T F.
+        M y + C q̇ + g with y = J_a^-1 (u - J̇_a q̇), then + J^T F. It is one function on purpose: each
+        extra Python call costs about 0.3 µs against a budget of a few µs per term (``scripts/bench.py``).
         """
         model, data, fid = self.model.model, self.data, self.model.flange_frame_id
         pin.computeAllTerms(model, data, q, qd)
@@ -292,16 +293,8 @@ class HybridController:
         ja_dot_qdot = np.array((b0, b1, b2, e0, e1, e2))  # J̇_a q̇ = [J̇_v q̇; B^-1 (J̇_ω q̇ - Ḃ Θ̇)] (4.10)
         l0, l1, l2, l3, l4, l5 = leader.pose.tolist()
         pose = np.array((px, py, pz, phi, theta, psi))  # X (4.8)
-        x_e = np.array(
-            (
-                l0 - px,
-                l1 - py,
-                l2 - pz,  # 4.21, angles wrapped to (-π, π]
-                wrap_angle(l3 - phi),
-                wrap_angle(l4 - theta),
-                wrap_angle(l5 - psi),
-            )
-        )
+        # X_e = X_l - X (4.21), angles wrapped to (-π, π]
+        x_e = np.array((l0 - px, l1 - py, l2 - pz, wrap_angle(l3 - phi), wrap_angle(l4 - theta), wrap_angle(l5 - psi)))
         force = _world_wrench(wrench, wrench_frame, placement)
         xd_e = leader.velocity - velocity  # 4.23
         f_e = force_desired - force  # 4.22
