@@ -6,6 +6,7 @@
 Every timing is a median (and p99) over repeats, and every comparison is a ratio measured side
 by side in this same run (the machine is shared and noisy). No figure here is asserted by a test;
 ``--quick`` only shortens the runs (CI checks that the figures are produced and finite).
+The realtime runs (beside a machine-stall probe) are ``scripts/realtime_bench.py``.
 """
 
 from __future__ import annotations
@@ -14,11 +15,11 @@ import argparse
 import json
 import os
 import platform
-import signal
-import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
@@ -27,7 +28,8 @@ os.environ.setdefault('MPLBACKEND', 'Agg')
 import numpy as np
 import pinocchio as pin
 from hybrid_bringup.headless import HeadlessSimulation
-from hybrid_bringup.scenario import load_scenario
+from hybrid_bringup.scenario import Scenario, load_scenario
+from realtime_bench import bench_realtime_runs
 
 
 def interleaved_timing(
@@ -98,13 +100,38 @@ def bench_control(repeats: int) -> dict[str, object]:
     ``reference_*`` is the readable form of the law, :mod:`hybrid_follower.thesis_law` (every matrix
     formed) - the "before" figure, measured in the same run.
     """
-    from dataclasses import replace
+    st = _contact_state()
+    fns = _step_functions(st)
+    results = interleaved_timing(fns, repeats)
+    plant = interleaved_timing(
+        {'pinocchio_all_terms_us': fns['pinocchio_all_terms_us'], 'plant_step_us': _plant_step(st)},
+        max(200, repeats // 5),
+    )
+    results['plant_step_us'], results['plant_step_ratio'] = plant['plant_step_us'], plant['plant_step_ratio']
+    results['plant_substeps'] = st.sc.plant.substeps
+    results['control_step_speedup'] = (
+        results['reference_control_step_us']['median'] / results['control_step_us']['median']
+    )
+    return results
 
-    from hybrid_follower.controllers import make_controller
-    from hybrid_follower.hybrid import COMPARISON_CONTROLLERS
-    from hybrid_follower.safety import SafeController
-    from hybrid_follower.thesis_law import ThesisLaw, ThesisLeaderObserver
 
+@dataclass(frozen=True)
+class ContactState:
+    """The state the per-step costs are timed at: circle_step after 250 steps (in contact, moving along the circle)."""
+
+    sc: Scenario
+    sim: HeadlessSimulation
+    q: np.ndarray  # follower joint state
+    qd: np.ndarray
+    ql: np.ndarray  # leader joint state and measured acceleration
+    qdl: np.ndarray
+    qddl: np.ndarray
+    wrench: np.ndarray  # the sensor's measurement at (q, qd)
+    f_d: np.ndarray  # F_d at t = 2.5 s
+
+
+def _contact_state() -> ContactState:
+    """Run circle_step headless for 250 steps and copy the state out (:class:`ContactState`)."""
     sc = load_scenario('circle_step')
     sim = HeadlessSimulation(sc)
     sim.run(250)  # a state in contact, moving along the circle
@@ -113,17 +140,26 @@ def bench_control(repeats: int) -> dict[str, object]:
     ql, qdl, qddl = lp.q.copy(), lp.qd.copy(), lp.measured_acceleration()
     wrench = sim.sensor.measure(q, qd)
     f_d = sc.follower.force_reference.wrench(2.5)
+    return ContactState(sc, sim, q, qd, ql, qdl, qddl, wrench, f_d)
+
+
+def _step_functions(st: ContactState) -> dict[str, Callable[[], object]]:
+    """Name -> one call of each per-step computation at ``st`` (the laws, observers, safety layer)."""
+    from dataclasses import replace
+
+    from hybrid_follower.controllers import make_controller
+    from hybrid_follower.hybrid import COMPARISON_CONTROLLERS
+    from hybrid_follower.safety import SafeController
+    from hybrid_follower.thesis_law import ThesisLaw, ThesisLeaderObserver
+
+    sc, sim = st.sc, st.sim
+    q, qd, ql, qdl, qddl, wrench, f_d = st.q, st.qd, st.ql, st.qdl, st.qddl, st.wrench, st.f_d
     model, data = sim.model.model, sim.model.new_data()
     leader = sim.observer.motion(ql, qdl, qddl)
     law, observer = sim.controller, sim.observer
     reference_law, reference_observer = ThesisLaw(sim.model, sc.follower.control), ThesisLeaderObserver(sim.model)
     safe = SafeController(sim.model, sc.follower.control, observer, sc.robot.torque_limits, period=sc.control_period)
     leader_state = (ql, qdl, qddl)
-
-    def plant_step():
-        fp.q, fp.qd = q.copy(), qd.copy()
-        fp.step(fp.tau, sc.control_period)
-
     fns = {
         'pinocchio_all_terms_us': lambda: pin.computeAllTerms(model, data, q, qd),
         'control_step_us': lambda: law.compute(q, qd, leader, wrench, f_d, 'sensor'),
@@ -141,16 +177,18 @@ def bench_control(repeats: int) -> dict[str, object]:
     for name in COMPARISON_CONTROLLERS:
         other = make_controller(sim.model, replace(sc.follower.control, controller=name), period=sc.control_period)
         fns[f'controller_{name}_us'] = lambda c=other: c.compute(q, qd, leader, wrench, f_d, 'sensor')
-    results = interleaved_timing(fns, repeats)
-    plant = interleaved_timing(
-        {'pinocchio_all_terms_us': fns['pinocchio_all_terms_us'], 'plant_step_us': plant_step}, max(200, repeats // 5)
-    )
-    results['plant_step_us'], results['plant_step_ratio'] = plant['plant_step_us'], plant['plant_step_ratio']
-    results['plant_substeps'] = sc.plant.substeps
-    results['control_step_speedup'] = (
-        results['reference_control_step_us']['median'] / results['control_step_us']['median']
-    )
-    return results
+    return fns
+
+
+def _plant_step(st: ContactState) -> Callable[[], None]:
+    """One follower plant step from ``st`` (the state reset before every call)."""
+    fp, q, qd, sc = st.sim.follower_plant, st.q, st.qd, st.sc
+
+    def plant_step():
+        fp.q, fp.qd = q.copy(), qd.copy()
+        fp.step(fp.tau, sc.control_period)
+
+    return plant_step
 
 
 def bench_headless(duration: float) -> dict[str, float]:
@@ -170,93 +208,32 @@ def bench_graph(duration: float, followers: int) -> dict[str, float]:
     return {'lockstep_rtf': m['real_time_factor'], 'lockstep_wall_s': m['wall_time_s'], 'followers': followers}
 
 
-REALTIME_SCENARIO = Path(__file__).resolve().parents[1] / 'config' / 'scenarios' / 'extra' / 'circle_step_near.yaml'
-
-
-def steal_seconds() -> float:
-    """CPU time the hypervisor took from this (virtual) machine so far: /proc/stat 'steal', all CPUs."""
-    try:
-        fields = Path('/proc/stat').read_text().splitlines()[0].split()
-        return int(fields[8]) / os.sysconf('SC_CLK_TCK')
-    except (OSError, IndexError, ValueError):
-        return float('nan')
-
-
-def missed_during_stalls(rows: dict, stalls: list[list[float]], period: float) -> int:
-    """Missed cycles (period > 1.5 T) whose gap overlaps a machine stall the probe saw too."""
-    from hybrid_common.loop_timing import MISSED_FACTOR
-
-    count = 0
-    for fields, data in rows.values():
-        wake, gap = data[:, fields.index('wake_s')], data[:, fields.index('period_s')]
-        for end, length in zip(wake[gap > MISSED_FACTOR * period], gap[gap > MISSED_FACTOR * period], strict=True):
-            begin = end - length
-            count += any(s0 < end and s0 + sl > begin for s0, sl in stalls)
-    return count
-
-
-def bench_realtime(seconds: float, followers: int, rt_priority: int) -> dict[str, object]:
-    """Realtime graph on the wall clock: each node's period jitter, state -> command latency, missed
-    cycles and late commands, as the nodes measured them (``hybrid_common.loop_timing``).
-
-    Side by side, ``scripts/stall_probe.py`` (a bare 1 kHz sleep loop at the nodes' priority) records
-    machine-wide stalls; ``missed_in_machine_stalls`` counts the missed cycles that fall into one
-    (nothing in the graph could have avoided them), and ``steal_ms`` is the CPU time the hypervisor
-    took during the run. A run that fails (e.g. a plant diverging when latency destabilises the
-    contact) is reported as such with the reason, not as a crash of the benchmark.
-    """
-    from hybrid_analysis.bag_analysis import BagAnalysisError, loop_timing_rows
-    from hybrid_analysis.pipeline import run_graph
-    from hybrid_bringup.graph_runner import GraphRunError
-
-    sc = load_scenario(REALTIME_SCENARIO).with_duration(seconds)
-    steal0 = steal_seconds()
-    with tempfile.TemporaryDirectory() as tmp:
-        probe_file = Path(tmp) / 'probe.json'
-        # Above the nodes' priority: the probe must only stall when the machine does, not queue behind them.
-        probe_priority = str(min(99, rt_priority + 10))
-        probe = subprocess.Popen(
-            [
-                sys.executable,
-                str(Path(__file__).with_name('stall_probe.py')),
-                str(seconds + 120.0),
-                str(probe_file),
-                '--rt-priority',
-                probe_priority,
-            ]
-        )
-        try:
-            m = run_graph(
-                sc, Path(tmp) / 'run', mode='realtime', plots=False, followers=followers, rt_priority=rt_priority
-            )
-            rows = loop_timing_rows(Path(tmp) / 'run' / 'bag')
-        except (GraphRunError, BagAnalysisError) as exc:
-            return {
-                'followers': followers,
-                'rt_priority': rt_priority,
-                'failed': str(exc).splitlines()[0],
-                'missed_cycles': -1,
-                'cycles': 0,
-            }
-        finally:
-            probe.send_signal(signal.SIGINT)
-            probe.wait(timeout=10)
-        stalls = json.loads(probe_file.read_text())['stalls'] if probe_file.exists() else []
-    rt = m['realtime']
-    return {
-        'followers': followers,
-        'rt_priority': rt_priority,
-        'seconds': seconds,
-        'steal_ms': (steal_seconds() - steal0) * 1e3,
-        'force_error_rms_N': m['force_error_rms_N'],
-        'machine_stalls': len(stalls),
-        'machine_stall_max_ms': max((x[1] for x in stalls), default=0.0) * 1e3,
-        'missed_in_machine_stalls': missed_during_stalls(rows, stalls, sc.control_period),
-        **rt,
-    }
-
-
 def main(argv: list[str] | None = None) -> int:
+    p = build_parser()
+    args = p.parse_args(argv)
+    if args.json:  # fail now, not after ten minutes of measuring
+        try:
+            args.json.parent.mkdir(parents=True, exist_ok=True)
+            args.json.touch()
+        except OSError as exc:
+            p.error(f'--json {args.json}: cannot write ({exc.strerror})')
+    repeats = 300 if args.quick else 3000
+    out: dict[str, object] = {'machine': {'cpu': cpu_name(), 'cores': os.cpu_count(), **versions()}}
+    out.update(bench_control(repeats))
+    out.update(bench_headless(2.0 if args.quick else 20.0))
+    if not args.no_graph:
+        out.update(bench_lockstep_scaling(args))
+        seconds = 2.0 if args.quick else args.realtime_seconds
+        if seconds > 0:
+            out.update(bench_realtime_runs(args, seconds))
+    print_table(out)
+    if args.json:
+        args.json.write_text(json.dumps(out, indent=2) + '\n')
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The command line (``--help`` documents every option)."""
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument('--quick', action='store_true', help='short runs (CI): figures produced, not precise')
     p.add_argument('--json', type=Path, help='write all figures to this JSON file')
@@ -275,52 +252,26 @@ def main(argv: list[str] | None = None) -> int:
         help='SCHED_FIFO priority of the nodes in the realtime runs (default 50; 0 = normal); one more '
         'one-follower run at normal priority is made for comparison',
     )
-    args = p.parse_args(argv)
-    if args.json:  # fail now, not after ten minutes of measuring
-        try:
-            args.json.parent.mkdir(parents=True, exist_ok=True)
-            args.json.touch()
-        except OSError as exc:
-            p.error(f'--json {args.json}: cannot write ({exc.strerror})')
-    repeats = 300 if args.quick else 3000
-    out: dict[str, object] = {'machine': {'cpu': cpu_name(), 'cores': os.cpu_count(), **versions()}}
-    out.update(bench_control(repeats))
-    out.update(bench_headless(2.0 if args.quick else 20.0))
-    if not args.no_graph:
-        scaling = []
-        for n in [1] if args.quick else args.followers:
-            scaling.append(bench_graph(1.0 if args.quick else 20.0, n))
-        out['lockstep_rtf'] = scaling[0]['lockstep_rtf']
-        out['lockstep_scaling'] = scaling
-        if len(scaling) > 1:
-            walls = np.array([s['lockstep_wall_s'] for s in scaling])
-            ns = np.array([s['followers'] for s in scaling])
-            slope, intercept = np.polyfit(ns, walls, 1)
-            fit = slope * ns + intercept
-            out['lockstep_wall_s_per_follower'] = float(slope)
-            out['lockstep_wall_s_intercept'] = float(intercept)
-            out['lockstep_wall_linear_fit_r2'] = float(
-                1.0 - np.sum((walls - fit) ** 2) / max(np.sum((walls - walls.mean()) ** 2), 1e-12)
-            )
-        seconds = 2.0 if args.quick else args.realtime_seconds
-        if seconds > 0:
-            runs = [bench_realtime(seconds, n, args.rt_priority) for n in ([1] if args.quick else args.followers)]
-            if args.rt_priority and not args.quick:
-                runs.append(bench_realtime(seconds, 1, 0))
-            out['realtime'] = runs
-            ok = [
-                r
-                for r in runs
-                if 'failed' not in r and r['rt_priority'] == args.rt_priority and r.get('latency_p50_ms') is not None
-            ]
-            if len(ok) > 1:
-                out['realtime_latency_p50_ms_per_follower'] = float(
-                    np.polyfit([r['followers'] for r in ok], [r['latency_p50_ms'] for r in ok], 1)[0]
-                )
-    print_table(out)
-    if args.json:
-        args.json.write_text(json.dumps(out, indent=2) + '\n')
-    return 0
+    return p
+
+
+def bench_lockstep_scaling(args: argparse.Namespace) -> dict[str, object]:
+    """Lockstep graph runs per follower count; with several counts, the linear fit of wall time on followers."""
+    scaling = []
+    for n in [1] if args.quick else args.followers:
+        scaling.append(bench_graph(1.0 if args.quick else 20.0, n))
+    out: dict[str, object] = {'lockstep_rtf': scaling[0]['lockstep_rtf'], 'lockstep_scaling': scaling}
+    if len(scaling) > 1:
+        walls = np.array([s['lockstep_wall_s'] for s in scaling])
+        ns = np.array([s['followers'] for s in scaling])
+        slope, intercept = np.polyfit(ns, walls, 1)
+        fit = slope * ns + intercept
+        out['lockstep_wall_s_per_follower'] = float(slope)
+        out['lockstep_wall_s_intercept'] = float(intercept)
+        out['lockstep_wall_linear_fit_r2'] = float(
+            1.0 - np.sum((walls - fit) ** 2) / max(np.sum((walls - walls.mean()) ** 2), 1e-12)
+        )
+    return out
 
 
 def print_table(out: dict[str, object]) -> None:

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import math
 from collections import defaultdict
+from collections.abc import Iterator
 from dataclasses import asdict
 from pathlib import Path
 from typing import Any
@@ -81,29 +82,58 @@ def timeseries_from_bag(
     is in :data:`LAST_SKIPPED`."""
     global LAST_SKIPPED
     LAST_SKIPPED = 0
-    topics = [
+    topics = _step_topics(follower, leader)
+    msgs = _read_step_messages(bag, topics)
+    period_ns = round(scenario.control_period * 1e9)
+    commanded = [s for s in sorted(msgs[topics[1]]) if round(s / period_ns) < scenario.steps]
+    assemble = _RowAssembler(bag, scenario, follower)
+    steps = _paired_steps(bag, msgs, topics, commanded, period_ns, partial, skip_incomplete)
+    rows = [assemble(k, stamp, *step) for k, stamp, step in steps]
+    if not rows:
+        raise BagAnalysisError(f'{bag}: no commanded steps')
+    ts = np.array(rows)
+    assert ts.shape[1] == len(TIMESERIES_COLUMNS)
+    return ts
+
+
+def _step_topics(follower: str, leader: str) -> list[str]:
+    """The four topics every step needs, in row order: joint states, command, wrench, leader state."""
+    return [
         f'/{follower}/joint_states',
         f'/{follower}/joint_command',
         f'/{follower}/wrench',
         f'/{leader}/joint_state_full',
     ]
+
+
+def _read_step_messages(bag: Path, topics: list[str]) -> dict[str, dict[int, Any]]:
+    """:func:`read_messages` of ``topics``; :class:`BagAnalysisError` if one is missing or empty."""
     msgs = read_messages(bag, topics)
     for needed in topics[:4]:
         if not msgs.get(needed):
             raise BagAnalysisError(f'{bag}: topic {needed} missing or empty')
-    period_ns = round(scenario.control_period * 1e9)
-    commanded = [s for s in sorted(msgs[topics[1]]) if round(s / period_ns) < scenario.steps]
-    model = ArmModel(scenario.robot)
-    data = model.new_data()
-    observer = LeaderObserver(model, scenario.leader.transform, scenario.follower.control.min_cos_theta)
-    desired_topic = FORCE_DESIRED.in_namespace(follower)
-    desired = read_messages(bag, [desired_topic]).get(desired_topic, {})
-    rows = []
-    euler = None
+    return msgs
+
+
+def _paired_steps(
+    bag: Path,
+    msgs: dict[str, dict[int, Any]],
+    topics: list[str],
+    commanded: list[int],
+    period_ns: int,
+    partial: bool,
+    skip_incomplete: bool,
+) -> Iterator[tuple[int, int, tuple[Any, Any, Any, Any]]]:
+    """(k, stamp, the four messages stamped t_k) per commanded step, lazily, in step order.
+
+    A step lacking a message ends the steps (``partial``), is counted in :data:`LAST_SKIPPED` and left
+    out (``skip_incomplete``), or raises :class:`BagAnalysisError`.
+    """
+    global LAST_SKIPPED
     for stamp in commanded:
         k = round(stamp / period_ns)
         try:
-            js, cmd, wr, lf = (
+            step = (
                 msgs[topics[0]][stamp],
                 msgs[topics[1]][stamp],
                 msgs[topics[2]][stamp],
@@ -116,6 +146,25 @@ def timeseries_from_bag(
                 LAST_SKIPPED += 1
                 continue
             raise BagAnalysisError(f'{bag}: step {k} (t = {stamp * 1e-9:.2f} s) lacks a message ({exc})') from None
+        yield k, stamp, step
+
+
+class _RowAssembler:
+    """One :data:`TIMESERIES_COLUMNS` row per step from its four messages (poses recomputed, F in world).
+
+    Called in step order: the Euler angles of a row are unwrapped against the previous row's.
+    """
+
+    def __init__(self, bag: Path, scenario: Scenario, follower: str) -> None:
+        self.scenario = scenario
+        self.model = ArmModel(scenario.robot)
+        self.data = self.model.new_data()
+        self.observer = LeaderObserver(self.model, scenario.leader.transform, scenario.follower.control.min_cos_theta)
+        desired_topic = FORCE_DESIRED.in_namespace(follower)
+        self.desired = read_messages(bag, [desired_topic]).get(desired_topic, {})
+        self.euler: np.ndarray | None = None
+
+    def __call__(self, k: int, stamp: int, js: Any, cmd: Any, wr: Any, lf: Any) -> np.ndarray:
         q, qd = np.asarray(js.position, dtype=np.float64), np.asarray(js.velocity, dtype=np.float64)
         point = lf.points[0]
         ql, qdl, qddl = (
@@ -123,36 +172,33 @@ def timeseries_from_bag(
             np.asarray(point.velocities, dtype=float),
             np.asarray(point.accelerations, dtype=float),
         )
-        rot, pos = model.flange_pose(data, q)
-        euler = euler_zyx(rot, euler)
+        rot, pos = self.model.flange_pose(self.data, q)
+        self.euler = euler_zyx(rot, self.euler)
         force = sensor_to_world(_vector(wr.wrench), rot)
-        t = k * scenario.control_period
-        f_d = _vector(desired[stamp].wrench) if stamp in desired else None
-        if f_d is None or not np.all(np.isfinite(f_d)):
-            f_d = scenario.follower.force_reference.wrench(t)
-        rows.append(
-            np.concatenate(
-                [
-                    [t],
-                    q,
-                    qd,
-                    np.asarray(cmd.effort, dtype=np.float64),
-                    pos,
-                    euler,
-                    ql,
-                    qdl,
-                    qddl,
-                    observer.motion(ql, qdl, qddl).pose,
-                    force,
-                    f_d,
-                ]
-            )
+        t = k * self.scenario.control_period
+        return np.concatenate(
+            [
+                [t],
+                q,
+                qd,
+                np.asarray(cmd.effort, dtype=np.float64),
+                pos,
+                self.euler,
+                ql,
+                qdl,
+                qddl,
+                self.observer.motion(ql, qdl, qddl).pose,
+                force,
+                self._force_desired(stamp, t),
+            ]
         )
-    if not rows:
-        raise BagAnalysisError(f'{bag}: no commanded steps')
-    ts = np.array(rows)
-    assert ts.shape[1] == len(TIMESERIES_COLUMNS)
-    return ts
+
+    def _force_desired(self, stamp: int, t: float) -> np.ndarray:
+        """F_d as recorded on ``force_desired`` at t_k, else (not recorded, or not finite) the scenario's profile."""
+        f_d = _vector(self.desired[stamp].wrench) if stamp in self.desired else None
+        if f_d is None or not np.all(np.isfinite(f_d)):
+            f_d = self.scenario.follower.force_reference.wrench(t)
+        return f_d
 
 
 def follower_reports(bag: Path, ns: str) -> list[StatusReport]:

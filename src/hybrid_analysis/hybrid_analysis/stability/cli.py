@@ -32,6 +32,12 @@ def _fmt_poles(poles: Sequence[complex]) -> str:
 
 
 def format_report(r: ForceAxisReport) -> str:
+    """The text report of one operating point: the loop, its poles, its limits, the impact estimates."""
+    return '\n'.join([*_loop_lines(r), *_pole_lines(r), *_limit_lines(r), *_impact_lines(r)])
+
+
+def _loop_lines(r: ForceAxisReport) -> list[str]:
+    """The mobility, the gains, the contact model at its operating point and the sampling."""
     lines = [
         'Force axis of the hybrid controller (thesis 4.45) along the wall normal',
         f'  mobility w = e_n^T W e_n      : {r.w:.6g} 1/kg  ({r.w_source})',
@@ -48,9 +54,16 @@ def format_report(r: ForceAxisReport) -> str:
             f'd = {r.damping:g} N s/m (delta* = {r.operating_penetration * 1e3:.4g} mm at '
             f'{r.operating_force:g} N)'
         )
-    lines += [
+    lines.append(
         f'  sampling                      : T = {r.period:g} s, ZOH, force delay {r.delay_steps} step(s)'
-        + (' (state delayed too)' if r.delay_state else ''),
+        + (' (state delayed too)' if r.delay_state else '')
+    )
+    return lines
+
+
+def _pole_lines(r: ForceAxisReport) -> list[str]:
+    """The continuous and discrete poles, stability, settling times and the free-space approach speed."""
+    return [
         f'continuous closed-loop poles    : {_fmt_poles(r.continuous_poles)}  '
         f'(s^2 + {r.kfd + r.w * r.kfp * r.damping:.6g} s + {r.w * r.kfp * r.stiffness:.6g})',
         f'  2% settling (continuous)      : {r.continuous_settling_time:.4g} s',
@@ -62,6 +75,11 @@ def format_report(r: ForceAxisReport) -> str:
         f'free-space approach speed       : {r.approach_speed:.4g} m/s  (w K_fp F_d / K_fd, F_d = '
         f'{r.operating_force:g} N)',
     ]
+
+
+def _limit_lines(r: ForceAxisReport) -> list[str]:
+    """k_max per delay, its rule of thumb, the largest stable force (repulsive) and the gain margin."""
+    lines = []
     for delay, kmax in r.k_max_by_delay.items():
         tag = ' <- this case' if delay == r.delay_steps else ''
         lines.append(
@@ -82,6 +100,12 @@ def format_report(r: ForceAxisReport) -> str:
         f'gain margin on K_fp            : {"none found" if gm is None else f"{gm:.4g}"}'
         + ('' if gm is None else f'  (unstable above K_fp = {gm * r.kfp:.4g})')
     )
+    return lines
+
+
+def _impact_lines(r: ForceAxisReport) -> list[str]:
+    """The impact estimates that apply (first sample after touch, peak of the reduced loop)."""
+    lines = []
     if r.impact_first_sample_force is not None:
         lines.append(
             f'impact, first period after touch: {r.impact_first_sample_force:.4g} N max (arm inertia 1/w '
@@ -94,7 +118,7 @@ def format_report(r: ForceAxisReport) -> str:
             f'impact peak, reduced 1-D loop   : {lo:.4g} .. {hi:.4g} N over the contact phase '
             f'(F_d = {r.operating_force:g} N)'
         )
-    return '\n'.join(lines)
+    return lines
 
 
 def _add_gain_and_wall_arguments(p: argparse.ArgumentParser) -> None:

@@ -89,19 +89,10 @@ def analyse_force_axis(
     contact = contact or ContactSpec()
     delay = check_delay(delay_steps)
     k, d, delta_star = contact.linearise(check_positive(operating_force, 'force'))
-    cont = force_axis_continuous_poles(w, kfp, kfd, k, d)
-    disc = force_axis_discrete_poles(w, kfp, kfd, k, d, period, delay, delay_state)
-    rho = float(np.max(np.abs(disc)))
-    # The two "plant" poles: the ones nearest exp(s T) of the continuous poles.
-    nonzero = [complex(z) for z in disc if abs(z) > 1e-12]
-    equivalent = [complex(np.log(z) / period) for z in nonzero[:2]] if len(nonzero) >= 2 else []
+    poles = _pole_figures(w, kfp, kfd, k, d, period, delay, delay_state)
     kmax = {D: max_stable_stiffness(w, kfp, kfd, d, period, D, delay_state) for D in sorted({0, 1, delay})}
     v0 = approach_speed(w, kfp, kfd, operating_force)
-    first = impact_first_sample_force(w, v0, k, d, period) if contact.model == 'spring_damper' else None
-    try:
-        peak: tuple[float, float] | None = impact_peak_force(w, kfp, kfd, contact, operating_force, period, delay)
-    except ArithmeticError:  # the reduced loop diverged (far outside the stable region)
-        peak = None
+    impact = _impact_figures(w, kfp, kfd, contact, operating_force, period, delay, v0, k, d)
     return ForceAxisReport(
         w=float(w),
         w_source=w_source,
@@ -115,23 +106,63 @@ def analyse_force_axis(
         period=float(period),
         delay_steps=delay,
         delay_state=delay_state,
-        continuous_poles=[complex(p) for p in cont],
-        continuous_settling_time=settling_time(cont),
-        discrete_poles=[complex(z) for z in disc],
-        spectral_radius=rho,
-        stable=rho < 1.0,
-        discrete_settling_time=settling_time(disc, period),
-        equivalent_continuous_poles=equivalent,
+        **poles,
         approach_speed=v0,
         k_max=kmax[delay],
         gain_margin=gain_margin(w, kfp, kfd, k, d, period, delay, delay_state),
         k_max_by_delay=kmax,
         k_max_rule_of_thumb=approximate_max_stiffness(w, kfp, kfd, d, period),
-        max_stable_force=(
-            max_stable_force(w, kfp, kfd, contact.eta, contact.rho0, contact.rho_min, period, delay, delay_state)
-            if contact.model == 'repulsive'
-            else None
-        ),
-        impact_first_sample_force=first,
-        impact_peak_force_range=peak,
+        max_stable_force=_max_stable_force(w, kfp, kfd, contact, period, delay, delay_state),
+        **impact,
     )
+
+
+def _pole_figures(
+    w: float, kfp: float, kfd: float, k: float, d: float, period: float, delay: int, delay_state: bool
+) -> dict[str, Any]:
+    """The :class:`ForceAxisReport` fields of the continuous and the sampled loop's poles."""
+    cont = force_axis_continuous_poles(w, kfp, kfd, k, d)
+    disc = force_axis_discrete_poles(w, kfp, kfd, k, d, period, delay, delay_state)
+    rho = float(np.max(np.abs(disc)))
+    # The two "plant" poles: the ones nearest exp(s T) of the continuous poles.
+    nonzero = [complex(z) for z in disc if abs(z) > 1e-12]
+    equivalent = [complex(np.log(z) / period) for z in nonzero[:2]] if len(nonzero) >= 2 else []
+    return {
+        'continuous_poles': [complex(p) for p in cont],
+        'continuous_settling_time': settling_time(cont),
+        'discrete_poles': [complex(z) for z in disc],
+        'spectral_radius': rho,
+        'stable': rho < 1.0,
+        'discrete_settling_time': settling_time(disc, period),
+        'equivalent_continuous_poles': equivalent,
+    }
+
+
+def _impact_figures(
+    w: float,
+    kfp: float,
+    kfd: float,
+    contact: ContactSpec,
+    operating_force: float,
+    period: float,
+    delay: int,
+    v0: float,
+    k: float,
+    d: float,
+) -> dict[str, Any]:
+    """The :class:`ForceAxisReport` impact fields at approach speed ``v0`` (None where not applicable)."""
+    first = impact_first_sample_force(w, v0, k, d, period) if contact.model == 'spring_damper' else None
+    try:
+        peak: tuple[float, float] | None = impact_peak_force(w, kfp, kfd, contact, operating_force, period, delay)
+    except ArithmeticError:  # the reduced loop diverged (far outside the stable region)
+        peak = None
+    return {'impact_first_sample_force': first, 'impact_peak_force_range': peak}
+
+
+def _max_stable_force(
+    w: float, kfp: float, kfd: float, contact: ContactSpec, period: float, delay: int, delay_state: bool
+) -> float | None:
+    """Repulsive wall: the largest stable operating force at this w; None for the spring_damper wall."""
+    if contact.model != 'repulsive':
+        return None
+    return max_stable_force(w, kfp, kfd, contact.eta, contact.rho0, contact.rho_min, period, delay, delay_state)
