@@ -28,20 +28,13 @@ import time
 from pathlib import Path
 
 import pytest
+from hybrid_common.resources import PROJECT_PACKAGES
 
 pytest.importorskip('colcon_core', reason='colcon is not installed (requirements.lock brings colcon-core, colcon-ros)')
 
 ROOT = Path(__file__).resolve().parents[1]
 SRC = ROOT / 'src'
-PACKAGES = (
-    'hybrid_common',
-    'arm_sim',
-    'wall_sensor',
-    'hybrid_leader',
-    'hybrid_follower',
-    'hybrid_bringup',
-    'hybrid_analysis',
-)
+PACKAGES = PROJECT_PACKAGES
 BUILD_TIMEOUT_S = 300.0
 READY_TIMEOUT_S = 30.0
 STOP_TIMEOUT_S = 10.0

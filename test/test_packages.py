@@ -4,16 +4,9 @@ import ast
 import xml.etree.ElementTree as ET
 
 from conftest import ROOT
+from hybrid_common.resources import PROJECT_PACKAGES
 
-PACKAGES = (
-    'hybrid_common',
-    'arm_sim',
-    'wall_sensor',
-    'hybrid_leader',
-    'hybrid_follower',
-    'hybrid_bringup',
-    'hybrid_analysis',
-)
+PACKAGES = PROJECT_PACKAGES
 
 
 def imported_packages(pkg):

@@ -14,20 +14,9 @@ import numpy as np
 import pytest
 from hybrid_analysis.analysis import COL, compute_metrics
 from hybrid_bringup.headless import HeadlessSimulation
-from hybrid_bringup.scenario import load_scenario, scenario_names
+from hybrid_bringup.scenario import THESIS_SCENARIOS, load_scenario, scenario_names
 
-ALL = [
-    'const_step',
-    'const_ramp',
-    'const_sine',
-    'circle_step',
-    'circle_ramp',
-    'circle_sine',
-    'circle_zero_force',
-    'position_exact',
-    'position_wall_closer',
-    'position_wall_farther',
-]
+ALL = list(THESIS_SCENARIOS)
 HYBRID_WITH_FORCE = ['const_step', 'const_ramp', 'const_sine', 'circle_step', 'circle_ramp', 'circle_sine']
 
 

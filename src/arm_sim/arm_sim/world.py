@@ -29,6 +29,8 @@ from arm_sim.robot_config import RobotConfig
 from arm_sim.task_space import RigidTransform, damped_solve, task_state
 from arm_sim.trajectory import Circle, ConstantPose, trajectory_from_dict
 
+WORLD_REQUIRED = ('duration_s', 'control_period_s', 'robot_file', 'initial_pose', 'initial_guess', 'leader', 'wall')
+"""Top-level keys of a scenario file that the simulated world needs (the full scenario adds ``follower``)."""
 LEADER_STARTS = ('on_trajectory', 'follower_initial_pose')
 MIN_PERIOD_S, MAX_PERIOD_S = 1e-4, 1.0  # control periods the integrators and nodes are meant for
 MAX_DURATION_S = 1e5  # about a day of simulated time: beyond it step counts stop being sensible
@@ -136,15 +138,7 @@ class WorldSpec:
     @classmethod
     def from_source(cls, data: object, base_dir: Path | None = None) -> WorldSpec:
         data = as_mapping(data, 'scenario')
-        for required in (
-            'duration_s',
-            'control_period_s',
-            'robot_file',
-            'initial_pose',
-            'initial_guess',
-            'leader',
-            'wall',
-        ):
+        for required in WORLD_REQUIRED:
             if required not in data:
                 raise ConfigError(f'scenario.{required}: missing required key')
         base = scenario_dir() if base_dir is None else Path(base_dir)

@@ -317,12 +317,17 @@ def realtime_timing(bag: Path, namespaces: list[str], period: float) -> dict[str
         'nodes': nodes,
     }
     if latency_ms.size:
-        out.update(
-            latency_p50_ms=float(np.percentile(latency_ms, 50)),
-            latency_p99_ms=float(np.percentile(latency_ms, 99)),
-            latency_max_ms=float(latency_ms.max()),
-        )
+        out.update(spread_ms('latency', latency_ms))
     return out
+
+
+def spread_ms(name: str, values_ms: np.ndarray) -> dict[str, float]:
+    """``<name>_p50_ms``, ``<name>_p99_ms`` and ``<name>_max_ms`` of a non-empty array of milliseconds."""
+    return {
+        f'{name}_p50_ms': float(np.percentile(values_ms, 50)),
+        f'{name}_p99_ms': float(np.percentile(values_ms, 99)),
+        f'{name}_max_ms': float(values_ms.max()),
+    }
 
 
 def recorder_timing(bag: Path, namespaces: list[str], period: float) -> dict[str, float | int]:
@@ -360,15 +365,7 @@ def recorder_timing(bag: Path, namespaces: list[str], period: float) -> dict[str
     cycles = sum(len(received.get(f'/{ns}/joint_states', {})) for ns in namespaces)
     out: dict[str, float | int] = {'missed_cycles': missed, 'cycles': int(cycles)}
     if jitter_ms.size:
-        out.update(
-            jitter_p50_ms=float(np.percentile(jitter_ms, 50)),
-            jitter_p99_ms=float(np.percentile(jitter_ms, 99)),
-            jitter_max_ms=float(jitter_ms.max()),
-        )
+        out.update(spread_ms('jitter', jitter_ms))
     if latency_ms.size:
-        out.update(
-            latency_p50_ms=float(np.percentile(latency_ms, 50)),
-            latency_p99_ms=float(np.percentile(latency_ms, 99)),
-            latency_max_ms=float(latency_ms.max()),
-        )
+        out.update(spread_ms('latency', latency_ms))
     return out

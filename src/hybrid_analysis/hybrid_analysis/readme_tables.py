@@ -28,6 +28,8 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
+from hybrid_bringup.scenario import THESIS_SCENARIOS
+
 Figures = dict[str, Any]
 
 BEGIN = '<!-- BEGIN generated: {name} -->'
@@ -41,18 +43,7 @@ _BLOCK = re.compile(
 )
 _MARKER = re.compile(r'^<!-- (?:BEGIN|END) generated: (?P<name>[\w.-]+) -->$', re.M)
 
-SCENARIO_ORDER = (
-    'const_step',
-    'const_ramp',
-    'const_sine',
-    'circle_step',
-    'circle_ramp',
-    'circle_sine',
-    'circle_zero_force',
-    'position_exact',
-    'position_wall_closer',
-    'position_wall_farther',
-)
+SCENARIO_ORDER = THESIS_SCENARIOS
 """Row order of the headless table: the thesis's chapter-5 order (any other scenario follows, by name)."""
 
 BENCH_BEFORE = {

@@ -23,13 +23,9 @@ from arm_sim.plant import PlantConfig
 from arm_sim.robot_config import RobotConfig
 from arm_sim.task_space import RigidTransform
 from arm_sim.trajectory import Circle, ConstantPose
-from arm_sim.world import (  # noqa: F401 - re-exported: the scenario API of this package
-    LeaderStart,
-    WorldSpec,
-    load_scenario_source,
-    resolve_scenario_path,
-    scenario_names,
-)
+from arm_sim.world import WORLD_REQUIRED, LeaderStart, WorldSpec, load_scenario_source
+from arm_sim.world import resolve_scenario_path as resolve_scenario_path  # re-exported: the scenario API
+from arm_sim.world import scenario_names as scenario_names
 from hybrid_common.config import (
     ConfigError,
     as_mapping,
@@ -39,16 +35,22 @@ from hybrid_follower.follower_setup import FollowerSpec
 from hybrid_leader.tracking import TrackingGains
 from wall_sensor.sensor import SensorConfig
 
-_TOP_REQUIRED = {
-    'duration_s',
-    'control_period_s',
-    'robot_file',
-    'initial_pose',
-    'initial_guess',
-    'leader',
-    'follower',
-    'wall',
-}
+THESIS_SCENARIOS: tuple[str, ...] = (
+    'const_step',
+    'const_ramp',
+    'const_sine',
+    'circle_step',
+    'circle_ramp',
+    'circle_sine',
+    'circle_zero_force',
+    'position_exact',
+    'position_wall_closer',
+    'position_wall_farther',
+)
+"""The ten simulations of the thesis's chapter 5 (Figures 5.3-5.13), in its order: the named scenarios of
+``config/scenarios``."""
+
+_TOP_REQUIRED = {*WORLD_REQUIRED, 'follower'}
 _TOP_OPTIONAL = {'name', 'description', 'thesis_figure', 'extends', 'sensor', 'plant', 'note'}
 
 

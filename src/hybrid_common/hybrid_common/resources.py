@@ -16,6 +16,17 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
+PROJECT_PACKAGES: tuple[str, ...] = (
+    'hybrid_common',
+    'arm_sim',
+    'wall_sensor',
+    'hybrid_leader',
+    'hybrid_follower',
+    'hybrid_bringup',
+    'hybrid_analysis',
+)
+"""The project's ament_python packages, each building only on those before it."""
+
 CONFIG_PACKAGE = 'hybrid_bringup'
 """The package whose share folder holds ``config/``."""
 

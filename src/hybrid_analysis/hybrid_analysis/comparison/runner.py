@@ -25,6 +25,7 @@ from arm_sim.ik import UnreachablePoseError
 from arm_sim.plant import PlantDivergedError
 from hybrid_bringup.headless import HeadlessSimulation
 from hybrid_common.config import ConfigError
+from hybrid_common.resources import PROJECT_PACKAGES
 from hybrid_follower.controller_params import controller_parameters
 from hybrid_leader.tracking import TrackingController
 
@@ -36,15 +37,7 @@ from hybrid_analysis.comparison.metrics import comparison_metrics, series
 CACHE_VERSION = 1
 """Bumped when the layout of a cached record changes (old records are then ignored)."""
 
-SOURCE_PACKAGES = (
-    'hybrid_common',
-    'arm_sim',
-    'wall_sensor',
-    'hybrid_leader',
-    'hybrid_follower',
-    'hybrid_bringup',
-    'hybrid_analysis',
-)
+SOURCE_PACKAGES = PROJECT_PACKAGES
 """The packages whose pure code a headless run depends on (their modules enter the cache key)."""
 
 ROS_ONLY = (
