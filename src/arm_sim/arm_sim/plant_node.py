@@ -218,7 +218,7 @@ class PlantNode(CountsDrops, FlushesLoopTiming, Node):
         )
         self._timer: Timer | None = None
         self._timing = (
-            LoopTimingPublisher(self, PLANT_FIELDS, PLANT_LOOP_TIMING.name) if self.clock_mode == 'realtime' else None
+            LoopTimingPublisher(self, PLANT_FIELDS, PLANT_LOOP_TIMING) if self.clock_mode == 'realtime' else None
         )
 
     # --- lockstep -------------------------------------------------------------------------------

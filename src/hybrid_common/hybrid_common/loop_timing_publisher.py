@@ -7,13 +7,11 @@ from typing import TYPE_CHECKING
 
 from rclpy.duration import Duration
 from rclpy.node import Node
-from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+from std_msgs.msg import MultiArrayDimension
 
 from hybrid_common.conversions import float_array
+from hybrid_common.graph import TopicSpec
 from hybrid_common.loop_timing import PUBLISH_EVERY_S, LoopTimingLog, layout_label
-from hybrid_common.qos import STATUS_QOS
-
-LOOP_TIMING_TOPIC = 'loop_timing'
 
 if TYPE_CHECKING:  # the mixin below is listed before Node in a node's bases: its super() is a Node
     _MixinBase = Node
@@ -22,16 +20,18 @@ else:
 
 
 class LoopTimingPublisher:
-    """Publishes a realtime node's :class:`hybrid_common.loop_timing.LoopTimingLog` on ``loop_timing``.
+    """Publishes a realtime node's :class:`hybrid_common.loop_timing.LoopTimingLog` on its ``*_loop_timing``
+    topic of the graph specification (``spec``: type and QoS; ``name``: the topic name, default ``spec.name``).
 
-    std_msgs/Float64MultiArray, ``STATUS_QOS``, about once a second and on :meth:`flush`: dim[0] =
-    'cycle' (rows), dim[1] = the column names joined by '|' (``hybrid_common.loop_timing``), data row-major.
+    std_msgs/Float64MultiArray, about once a second and on :meth:`flush`: dim[0] = 'cycle' (rows),
+    dim[1] = the column names joined by '|' (``hybrid_common.loop_timing``), data row-major.
     """
 
-    def __init__(self, node: Node, fields: tuple[str, ...], topic: str = LOOP_TIMING_TOPIC) -> None:
+    def __init__(self, node: Node, fields: tuple[str, ...], spec: TopicSpec, name: str | None = None) -> None:
         self.log = LoopTimingLog(fields)
         self._label = layout_label(fields)
-        self._pub = node.create_publisher(Float64MultiArray, topic, STATUS_QOS)
+        self._msg_type = spec.msg_type
+        self._pub = node.create_publisher(spec.msg_type, name or spec.name, spec.profile)
         self._timer = node.create_timer(PUBLISH_EVERY_S, self.publish)
 
     def answered(self, k: int, start_ns: int) -> None:
@@ -44,7 +44,7 @@ class LoopTimingPublisher:
         if not rows.size:
             return
         n, m = rows.shape
-        msg = Float64MultiArray()
+        msg = self._msg_type()
         msg.layout.dim = [
             MultiArrayDimension(label='cycle', size=n, stride=n * m),
             MultiArrayDimension(label=self._label, size=m, stride=m),

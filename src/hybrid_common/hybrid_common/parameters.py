@@ -7,6 +7,8 @@ from typing import Any
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 
+from hybrid_common.graph import CLOCK_MODES
+
 
 class ParameterError(ValueError):
     """A node parameter is invalid at start-up; the message starts with the parameter's name."""
@@ -56,9 +58,7 @@ def declare_graph_node(node: Node, default_namespace: str, joint_count: int) -> 
         node, 'clock_mode', 'lockstep', "'lockstep' or 'realtime' (realtime: act on the newest input only)"
     )
     prefix = declare(node, 'joint_name_prefix', '', "Expected joint names <prefix>1..6 ('' = '<ns>_joint_')")
-    require(
-        clock_mode in ('lockstep', 'realtime'), 'clock_mode', f"expected 'lockstep' or 'realtime', got {clock_mode!r}"
-    )
+    require(clock_mode in CLOCK_MODES, 'clock_mode', f'expected one of {list(CLOCK_MODES)}, got {clock_mode!r}')
     reject_unknown_parameters(node)
     ns = node.get_namespace().strip('/').rsplit('/', 1)[-1] or default_namespace
     return scenario_file, clock_mode, [f'{prefix or ns + "_joint_"}{i}' for i in range(1, joint_count + 1)]

@@ -238,7 +238,9 @@ class FollowerNode(CountsDrops, FlushesLoopTiming, Node):
         )
         self._command = JointStateWriter(self.follower_names)  # reused message (rclpy serializes on publish)
         self._timing = (
-            LoopTimingPublisher(self, CONTROLLER_FIELDS, CONTROLLER_LOOP_TIMING.in_namespace(fns))
+            LoopTimingPublisher(
+                self, CONTROLLER_FIELDS, CONTROLLER_LOOP_TIMING, CONTROLLER_LOOP_TIMING.in_namespace(fns)
+            )
             if self.realtime
             else None
         )

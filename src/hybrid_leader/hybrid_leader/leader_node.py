@@ -71,9 +71,7 @@ class LeaderNode(CountsDrops, FlushesLoopTiming, Node):
             JOINT_STATES.reader_profile(CONTROLLER, clock_mode),
         )
         self._timing = (
-            LoopTimingPublisher(self, CONTROLLER_FIELDS, CONTROLLER_LOOP_TIMING.name)
-            if clock_mode == 'realtime'
-            else None
+            LoopTimingPublisher(self, CONTROLLER_FIELDS, CONTROLLER_LOOP_TIMING) if clock_mode == 'realtime' else None
         )
         self._command = JointStateWriter(self.joint_names)
         # created last: a matched command publisher is what the clock_node start-up takes as 'controller up'

@@ -72,7 +72,7 @@ class WallSensorNode(CountsDrops, FlushesLoopTiming, Node):
         self._out.header.frame_id = self.frame_id
         self._pub = self.create_publisher(WRENCH.msg_type, WRENCH.name, WRENCH.profile)
         self._timing = (
-            LoopTimingPublisher(self, CONTROLLER_FIELDS, SENSOR_LOOP_TIMING.name) if clock_mode == 'realtime' else None
+            LoopTimingPublisher(self, CONTROLLER_FIELDS, SENSOR_LOOP_TIMING) if clock_mode == 'realtime' else None
         )
         self._sub = self.create_subscription(
             JOINT_STATES.msg_type, JOINT_STATES.name, self._on_state, JOINT_STATES.reader_profile(SENSOR, clock_mode)
