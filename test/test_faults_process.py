@@ -135,7 +135,9 @@ def assert_contiguous_up_to(steps: dict[str, list[int]], last: int) -> None:
 def test_sigkilled_controller_stops_the_run_and_keeps_the_bag(tmp_path):
     out = tmp_path / 'run'
     proc = start_run(out)
-    pids = wait_stepping(proc, out)
+    # 3 s after t_0 (of a 6-17 s run): localhost discovery can hold step 0 for over a second after the
+    # coordinator saw every reader matched (one CI run had no follower command 1 s in); 3 s is still mid-run.
+    pids = wait_stepping(proc, out, seconds=3.0)
     os.kill(pids['follower_controller'], signal.SIGKILL)
     status, err, took = finish(proc)
     assert status != 0
