@@ -175,7 +175,9 @@ def test_sigkilled_recorder_bag_is_salvaged(tmp_path):
 def test_signal_to_run_all_stops_cleanly(tmp_path, sig):
     out = tmp_path / 'run'
     proc = start_run(out)
-    pids = wait_stepping(proc, out, seconds=0.5)
+    # 3 s after t_0, as the kill tests: on a starved 2-core machine the first follower command came more than
+    # 0.5 s after t_0 in two CI runs (no command in the bag); the signal must still come mid-run.
+    pids = wait_stepping(proc, out, seconds=3.0)
     proc.send_signal(sig)
     status, err, took = finish(proc)
     assert status != 0 and f'interrupted by {sig.name}' in err, err
