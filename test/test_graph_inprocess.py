@@ -326,6 +326,11 @@ def test_nodes_refuse_to_start_with_bad_parameters(context):
         LockstepClock(context=context, parameter_overrides=[Parameter('steps', value=0)])
 
 
+# Wall-clock timing on a shared 2-core VM: six nodes on one single-threaded executor. When the machine is
+# starved the plants hold stale commands for several periods and the sampled loop can diverge (seen in one
+# fresh-clone CI run on 2026-12-16; 6 of 6 passed on an idle machine). Rerun once before failing
+# (pytest-rerunfailures, in the lock); stall-proof realtime is issue 15.
+@pytest.mark.flaky(reruns=1)
 def test_realtime_graph_runs(context):
     """Smoke test of clock_mode realtime: both plants tick on the wall clock, the controllers keep up.
 
