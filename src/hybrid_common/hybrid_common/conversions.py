@@ -81,3 +81,10 @@ def set_wrench(wrench: Any, values: np.ndarray) -> None:
     v = [float(x) for x in values]
     wrench.force.x, wrench.force.y, wrench.force.z = v[0], v[1], v[2]
     wrench.torque.x, wrench.torque.y, wrench.torque.z = v[3], v[4], v[5]
+
+
+def set_twist(twist: Any, values: np.ndarray) -> None:
+    """[vx, vy, vz, wx, wy, wz] -> geometry_msgs/Twist (in place): [0:3] linear, [3:6] angular."""
+    v = [float(x) for x in values]
+    twist.linear.x, twist.linear.y, twist.linear.z = v[0], v[1], v[2]
+    twist.angular.x, twist.angular.y, twist.angular.z = v[3], v[4], v[5]

@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import TwistStamped
-from hybrid_common.conversions import set_wrench
+from hybrid_common.conversions import set_twist, set_wrench
 from hybrid_common.graph import (
     DIAGNOSTICS,
     FORCE,
@@ -36,14 +36,6 @@ DIAGNOSTICS_PERIOD_S = 1.0
 
 Counters = Callable[[], tuple[Mapping[str, int], Mapping[str, int]]]
 """Returns (dropped per reason, steps per flag) as they are now."""
-
-
-def set_twist(twist: Any, values: np.ndarray) -> None:
-    """6-vector -> geometry_msgs/Twist, [0:3] linear, [3:6] angular (in place; float64 exactly; the
-    counterpart of :func:`hybrid_common.conversions.set_wrench`)."""
-    v = values.tolist()
-    twist.linear.x, twist.linear.y, twist.linear.z = v[0], v[1], v[2]
-    twist.angular.x, twist.angular.y, twist.angular.z = v[3], v[4], v[5]
 
 
 def diagnostic_status(report: StatusReport, name: str, hardware_id: str) -> DiagnosticStatus:
