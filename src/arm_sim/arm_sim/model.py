@@ -1,4 +1,9 @@
-"""The thesis's 6-DOF arm (Appendix A) as a pinocchio model built from its DH table.
+"""The arm as a pinocchio model: the thesis's 6-DOF DH arm (Appendix A), or any URDF arm of >= 6 joints.
+
+``ArmModel(RobotConfig)`` builds the thesis arm from its DH table (below); ``ArmModel(UrdfRobotConfig)``
+uses the reduced, re-rooted model of :mod:`arm_sim.urdf_robot`. Either way the *flange* frame is the
+tool frame (the end-effector point X, the contact point, J) and ``sensor_frame_id`` the wrist F/T
+sensor's frame; for the thesis arm they are the same frame (DH frame 6).
 
 Frames: pinocchio joint i sits at DH frame i-1 and turns about its z-axis; the placement from
 joint i to joint i+1 is the constant part of DH row i, Rz(offset_i) Tz(d_i) Tx(a_i) Rx(alpha_i);
@@ -19,7 +24,9 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from arm_sim.robot_config import N_JOINTS, DHRow, RobotConfig
+from arm_sim.limits import JointLimits
+from arm_sim.robot_config import N_JOINTS, DHRow, RobotConfig, RobotDescription
+from arm_sim.urdf_robot import UrdfRobotConfig, urdf_model
 
 LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 FLANGE_FRAME = 'flange'
@@ -57,9 +64,9 @@ class ArmTerms:
 
     position: np.ndarray  # flange origin p (3)
     rotation: np.ndarray  # flange orientation R (3x3)
-    jacobian: np.ndarray  # J (6x6), LOCAL_WORLD_ALIGNED
+    jacobian: np.ndarray  # J (6xn), LOCAL_WORLD_ALIGNED
     jdot_qdot: np.ndarray  # J̇ q̇ (6), classical acceleration of the flange at q̈ = 0
-    mass_matrix: np.ndarray  # M (6x6), symmetric
+    mass_matrix: np.ndarray  # M (nxn), symmetric
     nonlinear: np.ndarray  # C(q, q̇) q̇ + g(q)
     gravity: np.ndarray  # g(q)
 
@@ -72,8 +79,23 @@ class ArmTerms:
 class ArmModel:
     """Pinocchio model of the arm plus the few queries the controllers and plant need."""
 
-    def __init__(self, config: RobotConfig, name: str = 'hybrid_arm') -> None:
+    def __init__(self, config: RobotDescription, name: str = 'hybrid_arm') -> None:
         self.config = config
+        self.sensor_in_tool: pin.SE3 | None = None  # sensor frame in the tool frame; None: the same frame
+        if isinstance(config, UrdfRobotConfig):
+            self._init_urdf(config)
+        else:
+            self._init_dh(config, name)
+        n = self.model.nv
+        self.n_joints = n
+        self.limits = (
+            JointLimits.unlimited(n, config.torque_limits) if isinstance(config, RobotConfig) else config.limits
+        )
+        self.rest_posture = config.rest_posture if isinstance(config, UrdfRobotConfig) else None
+        self._zero = np.zeros(n)
+        self._lower = np.tril_indices(n, -1)  # crba fills the upper triangle only
+
+    def _init_dh(self, config: RobotConfig, name: str) -> None:
         model = pin.Model()
         model.name = name
         base = row_placement(config.base_row)
@@ -97,9 +119,34 @@ class ArmModel:
             np.full(N_JOINTS, np.inf) if config.torque_limits is None else np.asarray(config.torque_limits, dtype=float)
         )
         self.model = model
+        self.sensor_frame_id = self.flange_frame_id  # the wrist sensor sits at the flange (DH frame 6)
         self.joint_names = [f'joint_{i + 1}' for i in range(N_JOINTS)]
-        self._zero = np.zeros(N_JOINTS)
-        self._lower = np.tril_indices(N_JOINTS, -1)  # crba fills the upper triangle only
+
+    def _init_urdf(self, config: UrdfRobotConfig) -> None:
+        model, tool_id, sensor_id = urdf_model(
+            config.urdf_path, config.base_frame, config.tool_frame, config.sensor_frame, config.locked_joints, 'robot'
+        )
+        model.gravity = pin.Motion(np.asarray(config.gravity, dtype=float), np.zeros(3))
+        self.model = model
+        self.flange_frame_id = tool_id
+        self.sensor_frame_id = sensor_id
+        self.joint_names = list(config.joint_names)
+        if sensor_id != tool_id:
+            placement = model.frames[tool_id].placement.inverse() * model.frames[sensor_id].placement
+            if not placement.isIdentity(1e-12):
+                self.sensor_in_tool = placement
+
+    def sensor_wrench_in_tool_frame(self, wrench_sensor: np.ndarray) -> np.ndarray:
+        """A wrench in the sensor frame (about its origin) expressed in the tool frame, about the tool point."""
+        if self.sensor_in_tool is None:
+            return wrench_sensor
+        return self.sensor_in_tool.act(pin.Force(np.asarray(wrench_sensor, dtype=float))).vector
+
+    def tool_wrench_in_sensor_frame(self, wrench_tool: np.ndarray) -> np.ndarray:
+        """Inverse of :meth:`sensor_wrench_in_tool_frame`."""
+        if self.sensor_in_tool is None:
+            return wrench_tool
+        return self.sensor_in_tool.actInv(pin.Force(np.asarray(wrench_tool, dtype=float))).vector
 
     def new_data(self) -> pin.Data:
         return self.model.createData()
@@ -153,6 +200,10 @@ class ArmModel:
     def forward_dynamics(self, data: pin.Data, q: np.ndarray, qd: np.ndarray, tau: np.ndarray) -> np.ndarray:
         """q̈ = M^-1 (τ - C q̇ - g) (articulated-body algorithm)."""
         return pin.aba(self.model, data, q, qd, tau).copy()
+
+    def frame_pose(self, data: pin.Data, frame_id: int) -> pin.SE3:
+        """World placement of a frame after a kinematics pass on ``data`` (e.g. :meth:`flange_pose`)."""
+        return pin.updateFramePlacement(self.model, data, frame_id)
 
     def inverse_dynamics(self, data: pin.Data, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
         """τ = M q̈ + C q̇ + g (recursive Newton-Euler)."""

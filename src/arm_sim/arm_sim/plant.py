@@ -2,21 +2,31 @@
 
 The control torque is held constant over one control period (zero-order hold) and the period
 is split into ``substeps`` RK4 steps; the wall contact is evaluated at every RK4 stage.
+
+Joint limits (:mod:`arm_sim.limits`; a URDF arm's, none for the thesis arm): the held torque is
+clipped to the effort limits, and after every RK4 sub-step the speed limits and end stops act;
+:attr:`ArmPlant.limit_counts` counts the control periods on which each acted.
+
+``plant.engine`` selects the simulator: ``builtin`` (this module) or ``mujoco``
+(:class:`arm_sim.mujoco_plant.MujocoPlant`, MuJoCo's own integrators and contact).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from hybrid_common.config import ConfigError, as_int, as_mapping, check_keys, choice
 from hybrid_common.validation import all_finite
 
-from arm_sim.contact import Wall
+from arm_sim.contact import Wall, WallConfig
+from arm_sim.limits import LimitCounts, enforce_state_limits
 from arm_sim.model import ArmModel
-from arm_sim.robot_config import N_JOINTS
 
 INTEGRATORS = ('rk4',)
+ENGINES = ('builtin', 'mujoco')
+"""``plant.engine``: our RK4 plant of (2.3) with the contact models of :mod:`arm_sim.contact`, or MuJoCo."""
 
 
 def saturate(torque: np.ndarray, limits: np.ndarray | None) -> tuple[np.ndarray, bool]:
@@ -34,22 +44,37 @@ class PlantDivergedError(ArithmeticError):
 
 @dataclass(frozen=True)
 class PlantConfig:
+    """``plant``: the builtin RK4 plant's sub-steps, or ``engine: mujoco`` with its ``mujoco`` section."""
+
     substeps: int = 2
     integrator: str = 'rk4'
+    engine: str = 'builtin'
+    mujoco: dict[str, Any] | None = None  # plant.mujoco, parsed by arm_sim.mujoco_plant.MujocoConfig.from_dict
 
     def __post_init__(self) -> None:
         if self.substeps < 1:
             raise ConfigError(f'plant.substeps: expected an integer >= 1, got {self.substeps}')
         if self.integrator not in INTEGRATORS:
             raise ConfigError(f'plant.integrator: expected one of {list(INTEGRATORS)}, got {self.integrator!r}')
+        if self.engine not in ENGINES:
+            raise ConfigError(f'plant.engine: expected one of {list(ENGINES)}, got {self.engine!r}')
 
     @classmethod
     def from_dict(cls, data: object, key: str = 'plant') -> PlantConfig:
         data = as_mapping(data, key)
-        check_keys(data, key, set(), {'substeps', 'integrator'})
+        check_keys(data, key, set(), {'substeps', 'integrator', 'engine', 'mujoco'})
+        engine = choice(data.get('engine', 'builtin'), f'{key}.engine', ENGINES)
+        mujoco = None
+        if engine == 'mujoco' or 'mujoco' in data:
+            from arm_sim.mujoco_plant import MujocoConfig  # MuJoCo is imported only when a scenario uses it
+
+            mujoco = dict(as_mapping(data.get('mujoco', {}), f'{key}.mujoco'))
+            MujocoConfig.from_dict(mujoco, f'{key}.mujoco')  # validated at load
         return cls(
             as_int(data.get('substeps', 2), f'{key}.substeps', 1),
             choice(data.get('integrator', 'rk4'), f'{key}.integrator', INTEGRATORS),
+            engine,
+            mujoco,
         )
 
 
@@ -68,12 +93,17 @@ class ArmPlant:
         self.data = model.new_data()
         self.wall = wall
         self.config = config
+        n = model.n_joints
         self.q = np.array(q0, dtype=float)
-        self.qd = np.zeros(N_JOINTS) if qd0 is None else np.array(qd0, dtype=float)
-        if self.q.shape != (N_JOINTS,) or self.qd.shape != (N_JOINTS,):
-            raise ValueError(f'plant: q0 and qd0 must have {N_JOINTS} entries')
+        self.qd = np.zeros(n) if qd0 is None else np.array(qd0, dtype=float)
+        if self.q.shape != (n,) or self.qd.shape != (n,):
+            raise ValueError(f'plant: q0 and qd0 must have {n} entries')
+        self.limits = model.limits
+        self._state_limits = self.limits.has_position or self.limits.has_velocity
+        self._torque_limits = self.limits.torque_limits()
+        self.limit_counts = LimitCounts()
         # Torque held before the first command: the gravity/Coriolis hold (q̈ = 0 at start).
-        self.tau = model.inverse_dynamics(self.data, self.q, self.qd, np.zeros(N_JOINTS))
+        self.tau = model.inverse_dynamics(self.data, self.q, self.qd, np.zeros(n))
 
     def contact_wrench(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         """F applied by the flange to the wall (world), zero without a wall or out of range."""
@@ -98,11 +128,15 @@ class ArmPlant:
     def step(self, tau: np.ndarray, period: float, substeps: int | None = None) -> None:
         """Advance by ``period`` with ``tau`` held (RK4 in ``substeps`` sub-steps, default the config's)."""
         tau = np.asarray(tau, dtype=float)
+        if self._torque_limits is not None:
+            tau, clipped = saturate(tau, self._torque_limits)
+            self.limit_counts.torque += clipped
         self.tau = tau
         n = self.config.substeps if substeps is None else substeps
         h = period / n
         q, qd = self.q, self.qd
         f = self.acceleration
+        position_hit = velocity_hit = False
         for _ in range(n):
             a1 = f(q, qd, tau)
             q2, v2 = q + 0.5 * h * qd, qd + 0.5 * h * a1
@@ -113,6 +147,29 @@ class ArmPlant:
             a4 = f(q4, v4, tau)
             q = q + (h / 6.0) * (qd + 2.0 * v2 + 2.0 * v3 + v4)
             qd = qd + (h / 6.0) * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
+            if self._state_limits:
+                q, qd, hit_p, hit_v = enforce_state_limits(self.limits, q, qd)
+                position_hit, velocity_hit = position_hit or hit_p, velocity_hit or hit_v
+        self.limit_counts.position += position_hit
+        self.limit_counts.velocity += velocity_hit
         if not all_finite(q, qd):
             raise PlantDivergedError('plant state became non-finite')
         self.q, self.qd = q, qd
+
+
+def make_plant(
+    model: ArmModel,
+    q0: np.ndarray,
+    qd0: np.ndarray | None = None,
+    wall: WallConfig | None = None,
+    config: PlantConfig = PlantConfig(),
+) -> ArmPlant:
+    """The plant of ``config.engine``: :class:`ArmPlant`, or MuJoCo's (:func:`arm_sim.mujoco_arm.mujoco_plant`).
+
+    Both have the same interface (``q``, ``qd``, ``tau``, ``step``, ``measured_acceleration``,
+    ``limit_counts``); the MuJoCo plant also reads its own F/T sensor (``sensor_wrench``)."""
+    if config.engine == 'mujoco':
+        from arm_sim.mujoco_arm import mujoco_plant  # MuJoCo is imported only when a scenario uses it
+
+        return mujoco_plant(model, q0, qd0, wall, config)  # type: ignore[return-value]
+    return ArmPlant(model, q0, qd0, None if wall is None else Wall(wall), config)

@@ -107,11 +107,10 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-from arm_sim.contact import Wall
 from arm_sim.hold import joint_hold_torque
 from arm_sim.model import ArmModel
-from arm_sim.plant import ArmPlant
-from arm_sim.robot_config import N_JOINTS
+from arm_sim.plant import make_plant
+from arm_sim.robot_config import graph_joint_names
 from arm_sim.world import WorldSpec, initial_states, load_world
 
 
@@ -131,7 +130,7 @@ class PlantNode(CountsDrops, FlushesLoopTiming, Node):
         self.arm = arm
         self.clock_mode = clock_mode
         self.period = scenario.control_period
-        self.joint_names = [f'{prefix or arm + "_joint_"}{i}' for i in range(1, N_JOINTS + 1)]
+        self.joint_names = graph_joint_names(scenario.leader_robot if arm == 'leader' else scenario.robot, prefix, arm)
         self._build_plant(scenario)
         self._connect()
         self.get_logger().info(f'{arm} plant ready ({clock_mode}, T = {self.period} s, joints {self.joint_names[0]}..)')
@@ -140,7 +139,12 @@ class PlantNode(CountsDrops, FlushesLoopTiming, Node):
         """Declare and validate the parameters; (scenario_file, arm, joint_name_prefix, clock_mode)."""
         scenario_file = declare(self, 'scenario_file', '', 'Scenario name (config/scenarios) or scenario file path')
         arm = declare(self, 'arm', '', "'leader' or 'follower' ('' = last part of the namespace)")
-        prefix = declare(self, 'joint_name_prefix', '', "Joint names are <prefix>1..6 ('' = '<arm>_joint_')")
+        prefix = declare(
+            self,
+            'joint_name_prefix',
+            '',
+            "Joint names: <prefix>1..6 for the thesis arm ('' = '<arm>_joint_'), <prefix><URDF name> ('' = '<arm>_')",
+        )
         clock_mode = declare(self, 'clock_mode', 'lockstep', "'lockstep' (advance on /clock + command) or 'realtime'")
         self.realtime_steps = declare(
             self, 'steps', 0, 'realtime: stop after this many periods (0 = run until stopped)'
@@ -173,14 +177,17 @@ class PlantNode(CountsDrops, FlushesLoopTiming, Node):
 
     def _build_plant(self, scenario: WorldSpec) -> None:
         """The arm (the follower's with the scenario's wall) in its initial state, and the step bookkeeping."""
-        model = ArmModel(scenario.robot)
+        follower_model = ArmModel(scenario.robot)
+        leader_model = follower_model if scenario.leader_robot is scenario.robot else ArmModel(scenario.leader_robot)
+        model = leader_model if self.arm == 'leader' else follower_model
         self.model = model
+        self.plant_substeps = scenario.plant.substeps
         self._hold_data = model.new_data()
-        init = initial_states(model, scenario)
+        init = initial_states(follower_model, scenario, leader_model)
         if self.arm == 'leader':
-            self.plant = ArmPlant(model, init.leader_q, init.leader_qd, None, scenario.plant)
+            self.plant = make_plant(model, init.leader_q, init.leader_qd, None, scenario.plant)
         else:
-            self.plant = ArmPlant(model, init.follower_q, None, Wall(scenario.wall), scenario.plant)
+            self.plant = make_plant(model, init.follower_q, None, scenario.wall, scenario.plant)
         self.finished = False
         self.k = 0  # the step whose state the plant holds
         self._drops = DropCounter(self.get_logger())
@@ -342,7 +349,7 @@ class PlantNode(CountsDrops, FlushesLoopTiming, Node):
 
     def _substeps_for(self, duration: float) -> int:
         """RK4 sub-steps for part of a period: no sub-step longer than the configured T / substeps."""
-        return max(1, math.ceil(duration / self.period * self.plant.config.substeps - 1e-9))
+        return max(1, math.ceil(duration / self.period * self.plant_substeps - 1e-9))
 
     def _own_hold(self) -> None:
         """Command watchdog (realtime): one period under the plant's own joint hold."""

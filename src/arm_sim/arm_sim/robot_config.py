@@ -1,4 +1,9 @@
-"""The robot description of the thesis's Appendix A, loaded from ``config/robot.yaml``."""
+"""Robot files: the thesis's DH arm of Appendix A (``config/robot.yaml``), or a URDF arm.
+
+A robot file holds one top-level ``robot:`` mapping. With a ``dh`` key it is the thesis's 6-DOF DH
+description (:class:`RobotConfig`); with a ``urdf`` key it is any URDF arm of at least 6 joints
+(:class:`arm_sim.urdf_robot.UrdfRobotConfig`). :func:`load_robot_file` reads either.
+"""
 
 from __future__ import annotations
 
@@ -16,6 +21,8 @@ from hybrid_common.config import (
     choice,
     load_yaml,
 )
+
+from arm_sim.urdf_robot import UrdfRobotConfig
 
 N_JOINTS = 6
 
@@ -51,6 +58,10 @@ class RobotConfig:
     def __post_init__(self) -> None:
         if len(self.joint_rows) != N_JOINTS or len(self.links) != N_JOINTS:
             raise ConfigError(f'robot: expected {N_JOINTS} joint rows and links')
+
+    @property
+    def n_joints(self) -> int:
+        return N_JOINTS
 
     @classmethod
     def from_dict(cls, data: object, key: str = 'robot') -> RobotConfig:
@@ -107,6 +118,29 @@ class RobotConfig:
         if 'robot' not in data:
             raise ConfigError(f'{path}: missing top-level key robot')
         return cls.from_dict(data['robot'])
+
+
+RobotDescription = RobotConfig | UrdfRobotConfig
+"""What a robot file describes: the thesis's DH arm or a URDF arm."""
+
+
+def graph_joint_names(robot: RobotDescription, prefix: str, arm: str) -> list[str]:
+    """Joint names on the graph (JointState ``name``): the thesis arm ``<prefix>1..6`` ('' = '<arm>_joint_'),
+    a URDF arm ``<prefix><URDF joint name>`` ('' = '<arm>_'), so a leader and a follower never share names."""
+    if isinstance(robot, RobotConfig):
+        return [f'{prefix or arm + "_joint_"}{i}' for i in range(1, N_JOINTS + 1)]
+    return [f'{prefix or arm + "_"}{name}' for name in robot.joint_names]
+
+
+def load_robot_file(path: str | Path) -> RobotDescription:
+    """The robot of a robot file: DH (``robot.dh``) or URDF (``robot.urdf``, resolved relative to the file)."""
+    data = load_yaml(path)
+    if 'robot' not in data:
+        raise ConfigError(f'{path}: missing top-level key robot')
+    robot = as_mapping(data['robot'], 'robot')
+    if 'urdf' in robot:
+        return UrdfRobotConfig.from_dict(robot, Path(path).parent)
+    return RobotConfig.from_dict(robot)
 
 
 def dh_transform(theta: float, d: float, a: float, alpha: float) -> np.ndarray:

@@ -108,9 +108,14 @@ _EYE6 = np.eye(6)
 
 
 def damped_solve(matrix: np.ndarray, rhs: np.ndarray, damping: float) -> np.ndarray:
-    """A^T (A A^T + γ I)^-1 b: the damped pseudo-inverse of the thesis (chapter 5) applied to b."""
+    """A^T (A A^T + γ I)^-1 b: the damped pseudo-inverse of the thesis (chapter 5) applied to b.
+
+    ``A`` is 6xn: for a redundant arm (n > 6) this is the minimum-norm joint solution, and γ = 0 gives
+    the plain pseudo-inverse A^T (A A^T)^-1."""
     if damping == 0.0:
-        return np.linalg.solve(matrix, rhs)
+        if matrix.shape[0] == matrix.shape[1]:
+            return np.linalg.solve(matrix, rhs)
+        return np.dot(matrix.T, np.linalg.solve(np.dot(matrix, matrix.T), rhs))
     eye = _EYE6 if matrix.shape[0] == 6 else np.eye(matrix.shape[0])
     # A A^T + γ I is symmetric positive definite for γ > 0: a Cholesky solve (eigenpy's LLT, ~3x
     # cheaper than numpy's general solve on 6x6).
@@ -176,3 +181,47 @@ def inverse_dynamics_torque(terms: ArmTerms, state: TaskState, u: np.ndarray, da
 
     With it the arm obeys Ẍ = u (4.18) in free space. The thesis law (4.29) adds J^T F."""
     return terms.nonlinear + terms.mass_matrix @ damped_solve(state.analytical_jacobian, u - state.ja_dot_qdot, damping)
+
+
+NULLSPACE_STIFFNESS = 25.0
+"""Default k_n of the redundant arm's posture term [1/s²]: ω_n = 5 rad/s, a quarter of the task's position
+bandwidth √K_pp = 20 rad/s (Table A.3), so the self-motion settles well apart from the task (≈1 s)."""
+NULLSPACE_DAMPING = 10.0
+"""Default d_n [1/s]: 2 √k_n, critically damped with :data:`NULLSPACE_STIFFNESS`."""
+
+
+@dataclass(frozen=True)
+class NullspaceGains:
+    """Posture PD of a redundant arm's self-motion: q̈_0 = k_n (q_rest - q) - d_n q̇ (mass-scaled)."""
+
+    stiffness: float = NULLSPACE_STIFFNESS
+    damping: float = NULLSPACE_DAMPING
+
+    def __post_init__(self) -> None:
+        if not (self.stiffness >= 0 and self.damping >= 0 and math.isfinite(self.stiffness + self.damping)):
+            raise ValueError(f'nullspace gains must be finite and >= 0, got {self.stiffness}, {self.damping}')
+
+
+def nullspace_torque(
+    mass_matrix: np.ndarray,
+    jacobian: np.ndarray,
+    q: np.ndarray,
+    qd: np.ndarray,
+    rest_posture: np.ndarray,
+    gains: NullspaceGains,
+    damping: float = JACOBIAN_DAMPING,
+) -> np.ndarray:
+    """τ_n = (I - J^T J̄^T) τ_0,  τ_0 = M (k_n (q_rest - q) - d_n q̇),  J̄ = M^-1 J^T (J M^-1 J^T)^-1.
+
+    The dynamically consistent null-space projection (Khatib): J M^-1 τ_n = 0, so τ_n changes no task
+    acceleration and the hybrid law's task error is that of a 6-DOF arm; it only steers the
+    redundancy toward ``rest_posture``. ``damping`` (γ) regularises J M^-1 J^T near a singularity.
+    For n = 6 the null space is empty and τ_n = 0 (callers skip it).
+    """
+    tau0 = mass_matrix @ (gains.stiffness * (rest_posture - q) - gains.damping * qd)
+    minv_jt = np.linalg.solve(mass_matrix, jacobian.T)  # M^-1 J^T (n x 6)
+    inverse_inertia = jacobian @ minv_jt  # Λ^-1 = J M^-1 J^T
+    if damping > 0.0:
+        inverse_inertia = inverse_inertia + damping * _EYE6
+    jbar_t_tau0 = np.linalg.solve(inverse_inertia, minv_jt.T @ tau0)  # J̄^T τ_0 = Λ J M^-1 τ_0
+    return tau0 - jacobian.T @ jbar_t_tau0

@@ -6,13 +6,14 @@ arm starts on its trajectory (pose and velocity at t = 0)."""
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Protocol
+from typing import Any, Protocol
 
 import numpy as np
 from hybrid_common.config import ConfigError, as_float, as_mapping, as_vector, check_keys, choice
 
-TRAJECTORY_TYPES = ('constant', 'circle')
+TRAJECTORY_TYPES = ('constant', 'circle', 'line')
 _AXES = {'x': 0, 'y': 1, 'z': 2}
 
 
@@ -60,12 +61,58 @@ class Circle:
         return pose, vel, acc
 
 
-def trajectory_from_dict(data: object, key: str) -> ConstantPose | Circle:
+@dataclass(frozen=True)
+class Line:
+    """A straight stroke back and forth at constant orientation (a wiping or sanding pass).
+
+    X = centre + A sin(ωt + φ0) d, Θ = orientation; d is a unit direction, A the half stroke [m].
+    """
+
+    center: np.ndarray
+    direction: np.ndarray
+    amplitude: float
+    angular_velocity: float
+    orientation: np.ndarray
+    phase: float = 0.0
+
+    def sample(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        arg = self.angular_velocity * t + self.phase
+        a, w = self.amplitude, self.angular_velocity
+        pose, vel, acc = np.zeros(6), np.zeros(6), np.zeros(6)
+        pose[:3] = self.center + a * math.sin(arg) * self.direction
+        pose[3:] = self.orientation
+        vel[:3] = a * w * math.cos(arg) * self.direction
+        acc[:3] = -a * w * w * math.sin(arg) * self.direction
+        return pose, vel, acc
+
+
+def _line_from_dict(data: Mapping[str, Any], key: str) -> Line:
+    check_keys(data, key, {'type', 'center', 'direction', 'amplitude', 'angular_velocity', 'orientation'}, {'phase'})
+    direction = np.array(as_vector(data['direction'], f'{key}.direction', 3))
+    norm = float(np.linalg.norm(direction))
+    if norm < 1e-9:
+        raise ConfigError(f'{key}.direction: expected a non-zero vector')
+    amplitude = as_float(data['amplitude'], f'{key}.amplitude')
+    if amplitude <= 0:
+        raise ConfigError(f'{key}.amplitude: expected a positive number (half the stroke, m), got {amplitude}')
+    return Line(
+        as_vector(data['center'], f'{key}.center', 3),
+        direction / norm,
+        amplitude,
+        as_float(data['angular_velocity'], f'{key}.angular_velocity'),
+        as_vector(data['orientation'], f'{key}.orientation', 3),
+        as_float(data.get('phase', 0.0), f'{key}.phase'),
+    )
+
+
+def trajectory_from_dict(data: object, key: str) -> ConstantPose | Circle | Line:
     data = as_mapping(data, key)
     kind = choice(data.get('type'), f'{key}.type', TRAJECTORY_TYPES)
     if kind == 'constant':
         check_keys(data, key, {'type', 'pose'})
         return ConstantPose(as_vector(data['pose'], f'{key}.pose', 6))
+    if kind == 'line':
+        return _line_from_dict(data, key)
     check_keys(data, key, {'type', 'center', 'radius', 'angular_velocity', 'orientation'}, {'plane', 'phase'})
     plane = data.get('plane', 'xz')
     if not isinstance(plane, str) or len(plane) != 2 or plane[0] == plane[1] or any(c not in _AXES for c in plane):

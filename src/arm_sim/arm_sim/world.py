@@ -22,12 +22,12 @@ from hybrid_common.resources import scenario_dir
 
 from arm_sim.contact import WallConfig
 from arm_sim.euler import euler_zyx, rotation_zyx
-from arm_sim.ik import solve_ik
+from arm_sim.ik import UnreachablePoseError, solve_ik
 from arm_sim.model import ArmModel
 from arm_sim.plant import PlantConfig
-from arm_sim.robot_config import RobotConfig
+from arm_sim.robot_config import RobotDescription, load_robot_file
 from arm_sim.task_space import RigidTransform, damped_solve, task_state
-from arm_sim.trajectory import Circle, ConstantPose, trajectory_from_dict
+from arm_sim.trajectory import Circle, ConstantPose, Line, trajectory_from_dict
 
 WORLD_REQUIRED = ('duration_s', 'control_period_s', 'robot_file', 'initial_pose', 'initial_guess', 'leader', 'wall')
 """Top-level keys of a scenario file that the simulated world needs (the full scenario adds ``follower``)."""
@@ -71,6 +71,9 @@ def _load_merged(path: Path, depth: int = 0) -> dict[str, Any]:
     data = load_yaml(path)
     if 'robot_file' in data:  # relative to the file that names it
         data['robot_file'] = str(_file_path(path.parent, data['robot_file'], f'{path.name}: robot_file'))
+    leader = data.get('leader')
+    if isinstance(leader, dict) and 'robot_file' in leader:
+        leader['robot_file'] = str(_file_path(path.parent, leader['robot_file'], f'{path.name}: leader.robot_file'))
     base = data.pop('extends', None)
     if base is None:
         return data
@@ -95,10 +98,11 @@ def transform_from_dict(data: object, key: str) -> RigidTransform:
 class LeaderStart:
     """Where the leader arm starts: on its desired trajectory or at the follower's X(0)."""
 
-    trajectory: ConstantPose | Circle
+    trajectory: ConstantPose | Circle | Line
     initial_guess: np.ndarray
     start_on_trajectory: bool
     transform: RigidTransform  # leader base -> follower world
+    robot_file: Path | None = None  # the leader's own robot file (leader.robot_file); None: the follower's
 
     @classmethod
     def from_dict(cls, data: object, key: str = 'leader') -> LeaderStart:
@@ -109,11 +113,13 @@ class LeaderStart:
         for required in ('trajectory', 'initial_guess'):
             if required not in data:
                 raise ConfigError(f'{key}.{required}: missing required key')
+        robot_file = data.get('robot_file')
         return cls(
             trajectory_from_dict(data['trajectory'], f'{key}.trajectory'),
-            as_vector(data['initial_guess'], f'{key}.initial_guess', 6),
+            as_vector(data['initial_guess'], f'{key}.initial_guess', None),
             start == 'on_trajectory',
             transform_from_dict(data.get('transform', {}), f'{key}.transform'),
+            None if robot_file is None else _file_path(scenario_dir(), robot_file, f'{key}.robot_file'),
         )
 
 
@@ -121,7 +127,7 @@ class LeaderStart:
 class WorldSpec:
     """The robot, the wall, the plant, the clock and the initial states of one scenario."""
 
-    robot: RobotConfig
+    robot: RobotDescription
     robot_file: Path
     duration: float
     control_period: float
@@ -130,6 +136,7 @@ class WorldSpec:
     leader_start: LeaderStart
     wall: WallConfig
     plant: PlantConfig
+    leader_robot: RobotDescription  # the leader arm (leader.robot_file; default the follower's robot)
 
     @property
     def steps(self) -> int:
@@ -151,16 +158,26 @@ class WorldSpec:
             raise ConfigError(f'duration_s: expected at most {MAX_DURATION_S:g} s, got {duration:g}')
         if period > duration:
             raise ConfigError(f'control_period_s: must not exceed duration_s ({period} > {duration})')
+        robot = load_robot_file(robot_file)
+        leader_start = LeaderStart.from_dict(data['leader'])
+        leader_robot = robot if leader_start.robot_file is None else load_robot_file(leader_start.robot_file)
+        initial_guess = as_vector(data['initial_guess'], 'initial_guess', robot.n_joints)
+        if len(leader_start.initial_guess) != leader_robot.n_joints:
+            raise ConfigError(
+                f'leader.initial_guess: expected {leader_robot.n_joints} entries (the leader arm\'s joints), '
+                f'got {len(leader_start.initial_guess)}'
+            )
         return cls(
-            RobotConfig.from_file(robot_file),
+            robot,
             robot_file,
             duration,
             period,
             as_vector(data['initial_pose'], 'initial_pose', 6),
-            as_vector(data['initial_guess'], 'initial_guess', 6),
-            LeaderStart.from_dict(data['leader']),
+            initial_guess,
+            leader_start,
             WallConfig.from_dict(data['wall']),
             PlantConfig.from_dict(data.get('plant', {})),
+            leader_robot,
         )
 
 
@@ -180,23 +197,39 @@ class InitialStates:
     follower_q: np.ndarray
 
 
-def initial_states(model: ArmModel, spec: Any) -> InitialStates:
+def initial_states(model: ArmModel, spec: Any, leader_model: ArmModel | None = None) -> InitialStates:
     """IK for X(0) (follower) and the leader's start (on its trajectory, or at X(0)).
 
     ``spec`` is a :class:`WorldSpec` or anything with ``initial_pose``, ``initial_guess`` and
-    ``leader_start`` (hybrid_follower's Scenario).
+    ``leader_start`` (hybrid_follower's Scenario). ``leader_model``: the leader arm's model when it is
+    not the follower's (``leader.robot_file``). A pose out of reach raises
+    :class:`arm_sim.ik.UnreachablePoseError` naming the scenario key.
     """
-    follower_q = solve_ik(model, spec.initial_pose, spec.initial_guess)
+    leader_model = model if leader_model is None else leader_model
+    try:
+        follower_q = solve_ik(model, spec.initial_pose, spec.initial_guess)
+    except UnreachablePoseError as exc:
+        raise UnreachablePoseError(f'initial_pose: {exc}') from None
     leader = spec.leader_start
-    if not leader.start_on_trajectory:
-        return InitialStates(follower_q.copy(), np.zeros(6), follower_q)
-    pose, vel, _ = leader.trajectory.sample(0.0)
-    # The trajectory is given in the follower's world; map it into the leader's base.
+    n_leader = leader_model.n_joints
     rot, trans = leader.transform.rotation, leader.transform.translation
+    if not leader.start_on_trajectory:
+        if leader_model is model and leader.transform.is_identity:
+            return InitialStates(follower_q.copy(), np.zeros(n_leader), follower_q)
+        pose, vel = np.asarray(spec.initial_pose, dtype=float), np.zeros(6)
+        key = 'leader.start (the follower\'s initial_pose, in the leader base)'
+    else:
+        pose, vel, _ = leader.trajectory.sample(0.0)
+        key = 'leader.trajectory (its pose at t = 0, in the leader base)'
+    # The trajectory is given in the follower's world; map it into the leader's base.
     base_pose = np.concatenate([rot.T @ (pose[:3] - trans), euler_zyx(rot.T @ rotation_zyx(pose[3:]))])
-    q = solve_ik(model, base_pose, leader.initial_guess)
-    data = model.new_data()
-    state = task_state(model.terms(data, q, np.zeros(6)), np.zeros(6))
+    try:
+        q = solve_ik(leader_model, base_pose, leader.initial_guess)
+    except UnreachablePoseError as exc:
+        raise UnreachablePoseError(f'{key}: {exc}') from None
+    data = leader_model.new_data()
+    zero = np.zeros(n_leader)
+    state = task_state(leader_model.terms(data, q, zero), zero)
     base_vel = np.concatenate([rot.T @ vel[:3], vel[3:]]) if leader.transform.is_identity else np.zeros(6)
     qd = damped_solve(state.analytical_jacobian, base_vel, 0.0)
     return InitialStates(q, qd, follower_q)

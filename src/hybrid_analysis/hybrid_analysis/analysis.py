@@ -27,7 +27,7 @@ import numpy as np
 from arm_sim.euler import wrap_angle
 from arm_sim.model import ArmModel
 from arm_sim.task_space import task_state
-from hybrid_bringup.headless import TIMESERIES_COLUMNS
+from hybrid_bringup.headless import TIMESERIES_COLUMNS, timeseries_columns
 from hybrid_bringup.scenario import Scenario
 
 CONTACT_THRESHOLD_N = 1e-3
@@ -48,17 +48,27 @@ SAMPLE_TIME_TOLERANCE_S = 1e-9
 """Slack when a sample time (k T in floating point) is compared with the edge of a time window [s]."""
 
 COL = {name: i for i, name in enumerate(TIMESERIES_COLUMNS)}
-"""Column index of each ``timeseries.csv`` column (DESIGN section 10) in a time-series array."""
+"""Column index of each ``timeseries.csv`` column (DESIGN section 10) of a thesis-arm run (6 joints)."""
 
 
-def _block(ts: np.ndarray, first: str, n: int = 6) -> np.ndarray:
-    i = COL[first]
+def scenario_columns(scenario: Scenario) -> tuple[str, ...]:
+    """The ``timeseries.csv`` columns of a scenario's runs: the joint columns follow each arm's joint count."""
+    return timeseries_columns(scenario.robot.n_joints, scenario.leader_robot.n_joints)
+
+
+def column_index(scenario: Scenario) -> dict[str, int]:
+    """Column index of each time-series column of a scenario's runs (:data:`COL` for the thesis arm)."""
+    return {name: i for i, name in enumerate(scenario_columns(scenario))}
+
+
+def _block(ts: np.ndarray, first: str, n: int = 6, cols: dict[str, int] = COL) -> np.ndarray:
+    i = cols[first]
     return ts[:, i : i + n]
 
 
-def task_errors(ts: np.ndarray) -> np.ndarray:
+def task_errors(ts: np.ndarray, cols: dict[str, int] = COL) -> np.ndarray:
     """X_l - X per row, Euler components wrapped."""
-    err = _block(ts, 'xl') - _block(ts, 'x')
+    err = _block(ts, 'xl', cols=cols) - _block(ts, 'x', cols=cols)
     err[:, 3:] = wrap_angle(err[:, 3:])
     return err
 
@@ -100,7 +110,7 @@ def outside_step_transients(t: np.ndarray, step_times: tuple[float, ...] | list[
 def _tracking_errors(ts: np.ndarray, scenario: Scenario, late: np.ndarray) -> dict[str, Any]:
     """RMS and max of X_l - X on the position-controlled axes (S_p) over the settled samples."""
     s_p = scenario.follower.control.selection_position.astype(bool)
-    err = task_errors(ts)
+    err = task_errors(ts, column_index(scenario))
     pos_err = err[late][:, np.flatnonzero(s_p[:3])]
     rot_err = err[late][:, 3 + np.flatnonzero(s_p[3:])]
     return {
@@ -115,8 +125,9 @@ def _force_error_rms(ts: np.ndarray, scenario: Scenario, late: np.ndarray) -> fl
     s_f = scenario.follower.control.effective_selection_force.astype(bool)
     if not s_f.any():
         return None
-    keep = late & outside_step_transients(ts[:, COL['t']], scenario.follower.force_reference.step_times)
-    return _rms((_block(ts, 'fdx') - _block(ts, 'fx'))[keep][:, np.flatnonzero(s_f)])
+    cols = column_index(scenario)
+    keep = late & outside_step_transients(ts[:, cols['t']], scenario.follower.force_reference.step_times)
+    return _rms((_block(ts, 'fdx', cols=cols) - _block(ts, 'fx', cols=cols))[keep][:, np.flatnonzero(s_f)])
 
 
 def _contact_figures(t: np.ndarray, force_mag: np.ndarray) -> dict[str, float | None]:
@@ -143,10 +154,11 @@ def compute_metrics(
     saturated_steps: int = 0,
 ) -> dict[str, Any]:
     """The figures of merit of one run (module docstring; DESIGN section 10) from its time series."""
-    t = ts[:, COL['t']]
+    cols = column_index(scenario)
+    t = ts[:, cols['t']]
     late = after_settling(t)
-    force_desired = _block(ts, 'fdx')
-    force_mag = np.linalg.norm(_block(ts, 'fx')[:, :3], axis=1)
+    force_desired = _block(ts, 'fdx', cols=cols)
+    force_mag = np.linalg.norm(_block(ts, 'fx', cols=cols)[:, :3], axis=1)
     duration = round(float(t[-1] + scenario.control_period), 9) if len(t) else 0.0
     contact = _contact_figures(t, force_mag)
     return {
@@ -168,21 +180,33 @@ def compute_metrics(
     }
 
 
-def write_timeseries_csv(ts: np.ndarray, path: Path) -> None:
+def write_timeseries_csv(ts: np.ndarray, path: Path, columns: tuple[str, ...] = TIMESERIES_COLUMNS) -> None:
+    if ts.ndim == 2 and ts.shape[1] != len(columns):
+        raise ValueError(f'{path}: {ts.shape[1]} columns in the time series, {len(columns)} column names')
     with open(path, 'w', newline='') as fh:
         writer = csv.writer(fh)
-        writer.writerow(TIMESERIES_COLUMNS)
+        writer.writerow(columns)
         for row in ts:
             writer.writerow([repr(float(v)) for v in row])
 
 
-def read_timeseries_csv(path: Path) -> np.ndarray:
+def read_timeseries_csv(path: Path, columns: tuple[str, ...] | None = None) -> np.ndarray:
+    """The array of a ``timeseries.csv``; its header must be this project's layout (for ``columns``, or for
+    any joint count when None)."""
     with open(path, newline='') as fh:
         reader = csv.reader(fh)
-        header = next(reader)
-        if tuple(header) != TIMESERIES_COLUMNS:
+        header = tuple(next(reader))
+        expected = columns if columns is not None else _layout_of(header)
+        if header != expected:
             raise ValueError(f'{path}: unexpected header (not a timeseries.csv of this project)')
         return np.array([[float(v) for v in row] for row in reader])
+
+
+def _layout_of(header: tuple[str, ...]) -> tuple[str, ...] | None:
+    """The project's layout with the joint counts this header has (None if it has none)."""
+    n = sum(1 for name in header if name.startswith('qd') and name[2:].isdigit())
+    nl = sum(1 for name in header if name.startswith('qdl') and name[3:].isdigit())
+    return timeseries_columns(n, nl) if n and nl else None
 
 
 def write_metrics(metrics: dict[str, Any], path: Path) -> None:
@@ -199,14 +223,17 @@ def _plot_errors_force(ts: np.ndarray, scenario: Scenario, model: ArmModel, path
     """Position, orientation and velocity errors and the normal force over time (thesis Figs. 5.3-5.13)."""
     import matplotlib.pyplot as plt
 
-    t = ts[:, COL['t']]
+    cols = column_index(scenario)
+    n, nl = scenario.robot.n_joints, scenario.leader_robot.n_joints
+    t = ts[:, cols['t']]
     control = scenario.follower.control
     s_p = control.selection_position.astype(bool)
     s_f = control.effective_selection_force.astype(bool)
-    err = task_errors(ts)
-    follower_vel = task_velocities(model, _block(ts, 'q1'), _block(ts, 'qd1'))
-    vel_err = task_velocities(model, _block(ts, 'ql1'), _block(ts, 'qdl1')) - follower_vel
-    force, force_desired = _block(ts, 'fx'), _block(ts, 'fdx')
+    err = task_errors(ts, cols)
+    follower_vel = task_velocities(model, _block(ts, 'q1', n, cols), _block(ts, 'qd1', n, cols))
+    leader_model = model if scenario.leader_robot is scenario.robot else ArmModel(scenario.leader_robot)
+    vel_err = task_velocities(leader_model, _block(ts, 'ql1', nl, cols), _block(ts, 'qdl1', nl, cols)) - follower_vel
+    force, force_desired = _block(ts, 'fx', cols=cols), _block(ts, 'fdx', cols=cols)
     normal_axis = int(np.argmax(np.abs(scenario.wall.normal)))
 
     fig, axes = plt.subplots(4, 1, figsize=(8, 10), sharex=True)
@@ -241,16 +268,24 @@ def _plot_path(ts: np.ndarray, scenario: Scenario, path: Path) -> None:
 
     fig = plt.figure(figsize=(7, 6))
     ax = fig.add_subplot(projection='3d')
-    pose, leader = _block(ts, 'x'), _block(ts, 'xl')
+    cols = column_index(scenario)
+    pose, leader = _block(ts, 'x', cols=cols), _block(ts, 'xl', cols=cols)
     ax.plot(pose[:, 0], pose[:, 1], pose[:, 2], label='follower')
     ax.plot(leader[:, 0], leader[:, 1], leader[:, 2], '--', label='leader')
-    ys = scenario.wall.offset
-    xx, zz = np.meshgrid(np.linspace(-0.3, 0.3, 2), np.linspace(0.7, 1.3, 2))
-    ax.plot_surface(xx, np.full_like(xx, ys), zz, alpha=0.2, color='gray')
+    # The wall plane n·x = offset over the path's extent (the thesis's wall y = 0.8, a table z = h, ...).
+    normal, offset = np.asarray(scenario.wall.normal), scenario.wall.offset
+    axis = int(np.argmax(np.abs(normal)))
+    others = [i for i in range(3) if i != axis]
+    lo, hi = pose[:, :3].min(axis=0) - 0.1, pose[:, :3].max(axis=0) + 0.1
+    grid = np.meshgrid(np.linspace(lo[others[0]], hi[others[0]], 2), np.linspace(lo[others[1]], hi[others[1]], 2))
+    plane = [np.zeros_like(grid[0])] * 3
+    plane[others[0]], plane[others[1]] = grid
+    plane[axis] = (offset - normal[others[0]] * grid[0] - normal[others[1]] * grid[1]) / normal[axis]
+    ax.plot_surface(*plane, alpha=0.2, color='gray')
     ax.set_xlabel('x [m]')
     ax.set_ylabel('y [m]')
     ax.set_zlabel('z [m]')
-    ax.set_title(f'{scenario.name}: XYZ path, wall y = {ys} m')
+    ax.set_title(f'{scenario.name}: XYZ path, wall {_AXIS_LABELS[axis]} = {offset} m')
     ax.legend()
     fig.savefig(path, dpi=90)
     plt.close(fig)
@@ -277,7 +312,7 @@ def write_run_outputs(
 
     out_dir.mkdir(parents=True, exist_ok=True)
     write_metrics(metrics, out_dir / 'metrics.json')
-    write_timeseries_csv(ts, out_dir / 'timeseries.csv')
+    write_timeseries_csv(ts, out_dir / 'timeseries.csv', scenario_columns(scenario))
     (out_dir / 'scenario.yaml').write_text(yaml.safe_dump(scenario.source, sort_keys=False))
     files = [out_dir / 'metrics.json', out_dir / 'timeseries.csv', out_dir / 'scenario.yaml']
     if plots:

@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 from arm_sim.euler import euler_zyx
 from arm_sim.model import ArmModel
-from hybrid_bringup.headless import TIMESERIES_COLUMNS
+from hybrid_bringup.headless import timeseries_columns
 from hybrid_bringup.scenario import Scenario
 from hybrid_common.graph import DIAGNOSTICS, FORCE_DESIRED
 from hybrid_common.loop_timing import PLANT_FIELDS, fields_from_label, summarize
@@ -92,7 +92,7 @@ def timeseries_from_bag(
     if not rows:
         raise BagAnalysisError(f'{bag}: no commanded steps')
     ts = np.array(rows)
-    assert ts.shape[1] == len(TIMESERIES_COLUMNS)
+    assert ts.shape[1] == len(timeseries_columns(scenario.robot.n_joints, scenario.leader_robot.n_joints))
     return ts
 
 
@@ -159,7 +159,10 @@ class _RowAssembler:
         self.scenario = scenario
         self.model = ArmModel(scenario.robot)
         self.data = self.model.new_data()
-        self.observer = LeaderObserver(self.model, scenario.leader.transform, scenario.follower.control.min_cos_theta)
+        leader_model = self.model if scenario.leader_robot is scenario.robot else ArmModel(scenario.leader_robot)
+        self.observer = LeaderObserver(
+            leader_model, scenario.leader.transform, scenario.follower.control.min_cos_theta
+        )
         desired_topic = FORCE_DESIRED.in_namespace(follower)
         self.desired = read_messages(bag, [desired_topic]).get(desired_topic, {})
         self.euler: np.ndarray | None = None
@@ -174,7 +177,7 @@ class _RowAssembler:
         )
         rot, pos = self.model.flange_pose(self.data, q)
         self.euler = euler_zyx(rot, self.euler)
-        force = sensor_to_world(_vector(wr.wrench), rot)
+        force = sensor_to_world(self.model.sensor_wrench_in_tool_frame(_vector(wr.wrench)), rot)
         t = k * self.scenario.control_period
         return np.concatenate(
             [

@@ -15,7 +15,7 @@ from __future__ import annotations
 import numpy as np
 from arm_sim.contact import Wall
 from arm_sim.model import ArmModel
-from arm_sim.plant import ArmPlant, saturate
+from arm_sim.plant import make_plant, saturate
 from arm_sim.world import InitialStates, initial_states
 from hybrid_follower.controllers import make_controller
 from hybrid_follower.hybrid import LeaderObserver
@@ -24,21 +24,36 @@ from wall_sensor.sensor import ForceTorqueSensor
 
 from hybrid_bringup.scenario import Scenario
 
-__all__ = ['TIMESERIES_COLUMNS', 'HeadlessSimulation', 'InitialStates', 'initial_states', 'saturate']
+__all__ = [
+    'TIMESERIES_COLUMNS',
+    'HeadlessSimulation',
+    'InitialStates',
+    'initial_states',
+    'saturate',
+    'timeseries_columns',
+]
 
-TIMESERIES_COLUMNS: tuple[str, ...] = (
-    ('t',)
-    + tuple(f'q{i}' for i in range(1, 7))
-    + tuple(f'qd{i}' for i in range(1, 7))
-    + tuple(f'tau{i}' for i in range(1, 7))
-    + ('x', 'y', 'z', 'phi', 'theta', 'psi')
-    + tuple(f'ql{i}' for i in range(1, 7))
-    + tuple(f'qdl{i}' for i in range(1, 7))
-    + tuple(f'qddl{i}' for i in range(1, 7))
-    + ('xl', 'yl', 'zl', 'phil', 'thetal', 'psil')
-    + ('fx', 'fy', 'fz', 'mx', 'my', 'mz')
-    + ('fdx', 'fdy', 'fdz', 'mdx', 'mdy', 'mdz')
-)
+
+def timeseries_columns(n_joints: int = 6, n_leader_joints: int | None = None) -> tuple[str, ...]:
+    """The time-series columns (DESIGN section 10) for arms of ``n_joints`` (follower) and ``n_leader_joints``."""
+    n, nl = n_joints, n_joints if n_leader_joints is None else n_leader_joints
+    return (
+        ('t',)
+        + tuple(f'q{i}' for i in range(1, n + 1))
+        + tuple(f'qd{i}' for i in range(1, n + 1))
+        + tuple(f'tau{i}' for i in range(1, n + 1))
+        + ('x', 'y', 'z', 'phi', 'theta', 'psi')
+        + tuple(f'ql{i}' for i in range(1, nl + 1))
+        + tuple(f'qdl{i}' for i in range(1, nl + 1))
+        + tuple(f'qddl{i}' for i in range(1, nl + 1))
+        + ('xl', 'yl', 'zl', 'phil', 'thetal', 'psil')
+        + ('fx', 'fy', 'fz', 'mx', 'my', 'mz')
+        + ('fdx', 'fdy', 'fdz', 'mdx', 'mdy', 'mdz')
+    )
+
+
+TIMESERIES_COLUMNS: tuple[str, ...] = timeseries_columns(6)
+"""The columns of the thesis arm's runs (6 joints, leader and follower)."""
 
 
 class HeadlessSimulation:
@@ -56,34 +71,47 @@ class HeadlessSimulation:
         self.leader_acceleration = leader_acceleration
         self.scenario = scenario
         self.model = ArmModel(scenario.robot)
-        init = initial_states(self.model, scenario)
+        same_arm = scenario.leader_robot is scenario.robot
+        self.leader_model = self.model if same_arm else ArmModel(scenario.leader_robot)
+        init = initial_states(self.model, scenario, self.leader_model)
         wall = Wall(scenario.wall)
-        self.leader_plant = ArmPlant(self.model, init.leader_q, init.leader_qd, None, scenario.plant)
-        self.follower_plant = ArmPlant(self.model, init.follower_q, None, wall, scenario.plant)
-        self.leader_controller = TrackingController(self.model, scenario.leader.trajectory, scenario.leader.gains)
+        self.leader_plant = make_plant(self.leader_model, init.leader_q, init.leader_qd, None, scenario.plant)
+        self.follower_plant = make_plant(self.model, init.follower_q, None, scenario.wall, scenario.plant)
+        self.leader_controller = TrackingController(
+            self.leader_model, scenario.leader.trajectory, scenario.leader.gains
+        )
         self.sensor = ForceTorqueSensor(self.model, wall, scenario.sensor, scenario.control_period)
-        self.observer = LeaderObserver(self.model, scenario.leader.transform, scenario.follower.control.min_cos_theta)
+        self.observer = LeaderObserver(
+            self.leader_model, scenario.leader.transform, scenario.follower.control.min_cos_theta
+        )
         self.controller = make_controller(controller_model or self.model, scenario, period=scenario.control_period)
         self.limits = scenario.robot.torque_limits
+        self.leader_limits = scenario.leader_robot.torque_limits
+        self.columns = timeseries_columns(self.model.n_joints, self.leader_model.n_joints)
         self.saturated_steps = 0
+        # The MuJoCo plant has its own F/T sensor; the builtin one is computed from the wall model.
+        self._plant_sensor = hasattr(self.follower_plant, 'sensor_wrench')
 
     def run(self, steps: int | None = None) -> np.ndarray:
-        """Simulate and return the time series (rows = control steps, columns = TIMESERIES_COLUMNS)."""
+        """Simulate and return the time series (rows = control steps, columns = :attr:`columns`)."""
         sc = self.scenario
         n = sc.steps if steps is None else steps
         period = sc.control_period
-        out = np.empty((n, len(TIMESERIES_COLUMNS)))
+        out = np.empty((n, len(self.columns)))
         lp, fp = self.leader_plant, self.follower_plant
         previous_qdl = None
         for k in range(n):
             t = k * period
             ql, qdl, qddl = lp.q.copy(), lp.qd.copy(), lp.measured_acceleration()
             if self.leader_acceleration == 'estimated':
-                qddl = np.zeros(6) if previous_qdl is None else (qdl - previous_qdl) / period
+                qddl = np.zeros_like(qdl) if previous_qdl is None else (qdl - previous_qdl) / period
                 previous_qdl = qdl
             q, qd = fp.q.copy(), fp.qd.copy()
-            wrench_sensor = self.sensor.measure(q, qd)
-            tau_l, _ = saturate(self.leader_controller.compute(t, ql, qdl), self.limits)
+            if self._plant_sensor:
+                wrench_sensor = self.sensor.condition(fp.sensor_wrench())
+            else:
+                wrench_sensor = self.sensor.measure(q, qd)
+            tau_l, _ = saturate(self.leader_controller.compute(t, ql, qdl), self.leader_limits)
             leader = self.observer.motion(ql, qdl, qddl)
             f_d = sc.follower.force_reference.wrench(t)
             result = self.controller.compute(q, qd, leader, wrench_sensor, f_d, wrench_frame='sensor')

@@ -20,9 +20,9 @@ from typing import Any
 import numpy as np
 from arm_sim.contact import WallConfig
 from arm_sim.plant import PlantConfig
-from arm_sim.robot_config import RobotConfig
+from arm_sim.robot_config import RobotDescription
 from arm_sim.task_space import RigidTransform
-from arm_sim.trajectory import Circle, ConstantPose
+from arm_sim.trajectory import Circle, ConstantPose, Line
 from arm_sim.world import WORLD_REQUIRED, LeaderStart, WorldSpec, load_scenario_source
 from arm_sim.world import resolve_scenario_path as resolve_scenario_path  # re-exported: the scenario API
 from arm_sim.world import scenario_names as scenario_names
@@ -56,11 +56,12 @@ _TOP_OPTIONAL = {'name', 'description', 'thesis_figure', 'extends', 'sensor', 'p
 
 @dataclass(frozen=True)
 class LeaderSpec:
-    trajectory: ConstantPose | Circle
+    trajectory: ConstantPose | Circle | Line
     gains: TrackingGains
     initial_guess: np.ndarray
     start_on_trajectory: bool  # True: start at X_d(0) with Ẋ_d(0); False: start at the follower's X(0)
     transform: RigidTransform  # leader base -> follower world
+    robot_file: Path | None = None  # the leader arm's robot file; None: the follower's
 
 
 @dataclass(frozen=True)
@@ -70,7 +71,7 @@ class Scenario:
     thesis_figure: str
     duration: float
     control_period: float
-    robot: RobotConfig
+    robot: RobotDescription
     robot_file: Path
     initial_pose: np.ndarray
     initial_guess: np.ndarray
@@ -79,6 +80,7 @@ class Scenario:
     wall: WallConfig
     sensor: SensorConfig
     plant: PlantConfig
+    leader_robot: RobotDescription  # the leader arm (leader.robot_file; default the follower's robot)
     source: dict[str, Any]  # the merged mapping, for recording next to the results
 
     @property
@@ -89,7 +91,9 @@ class Scenario:
     def leader_start(self) -> LeaderStart:
         """The leader's start, as :func:`arm_sim.world.initial_states` reads it."""
         lead = self.leader
-        return LeaderStart(lead.trajectory, lead.initial_guess, lead.start_on_trajectory, lead.transform)
+        return LeaderStart(
+            lead.trajectory, lead.initial_guess, lead.start_on_trajectory, lead.transform, lead.robot_file
+        )
 
     def with_duration(self, duration: float) -> Scenario:
         if not duration > 0:
@@ -101,7 +105,7 @@ class Scenario:
 
 def _leader_from_dict(data: object, key: str = 'leader') -> LeaderSpec:
     data = as_mapping(data, key)
-    check_keys(data, key, {'trajectory', 'gains', 'initial_guess'}, {'start', 'transform'})
+    check_keys(data, key, {'trajectory', 'gains', 'initial_guess'}, {'start', 'transform', 'robot_file'})
     start = LeaderStart.from_dict(data, key)
     return LeaderSpec(
         start.trajectory,
@@ -109,6 +113,7 @@ def _leader_from_dict(data: object, key: str = 'leader') -> LeaderSpec:
         start.initial_guess,
         start.start_on_trajectory,
         start.transform,
+        start.robot_file,
     )
 
 
@@ -142,5 +147,6 @@ def scenario_from_dict(data: object, default_name: str = 'scenario', base_dir: P
         wall=world.wall,
         sensor=SensorConfig.from_dict(data.get('sensor', {})),
         plant=world.plant,
+        leader_robot=world.leader_robot,
         source=source,
     )

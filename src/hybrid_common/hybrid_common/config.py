@@ -86,11 +86,15 @@ def as_int(value: Any, key: str, minimum: int | None = None) -> int:
     return value
 
 
-def as_vector(value: Any, key: str, length: int, positive: bool = False, allow_zero: bool = False) -> np.ndarray:
-    """A list of ``length`` finite numbers (optionally all positive), returned read-only."""
-    if not isinstance(value, (list, tuple)) or len(value) != length:
+def as_vector(
+    value: Any, key: str, length: int | None, positive: bool = False, allow_zero: bool = False
+) -> np.ndarray:
+    """A list of ``length`` finite numbers (optionally all positive), returned read-only.
+
+    ``length`` None: any non-empty list (the caller checks the length against something known later)."""
+    if not isinstance(value, (list, tuple)) or (len(value) != length if length is not None else not value):
         kind = 'positive ' if positive else ''
-        raise ConfigError(f'{key}: expected a list of {length} {kind}numbers, got {value!r}')
+        raise ConfigError(f'{key}: expected a list of {length or "one or more"} {kind}numbers, got {value!r}')
     if positive:
         out = np.array([as_positive(v, f'{key}[{i}]', allow_zero) for i, v in enumerate(value)])
     else:

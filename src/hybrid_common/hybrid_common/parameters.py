@@ -49,19 +49,26 @@ def reject_unknown_parameters(node: Node) -> None:
         )
 
 
-def declare_graph_node(node: Node, default_namespace: str, joint_count: int) -> tuple[str, str, list[str]]:
+def declare_graph_node(node: Node, default_namespace: str) -> tuple[str, str, str, str]:
     """The parameters every state-driven node shares: ``scenario_file``, ``clock_mode`` and
     ``joint_name_prefix``; validated (unknown parameters refused). Returns (scenario_file,
-    clock_mode, the expected joint names)."""
+    clock_mode, joint_name_prefix, the arm's name: the last part of the namespace); the joint names
+    follow from the robot (``arm_sim.robot_config.graph_joint_names``) once the scenario is loaded."""
     scenario_file = declare(node, 'scenario_file', '', 'Scenario name (config/scenarios) or scenario file path')
     clock_mode = declare(
         node, 'clock_mode', 'lockstep', "'lockstep' or 'realtime' (realtime: act on the newest input only)"
     )
-    prefix = declare(node, 'joint_name_prefix', '', "Expected joint names <prefix>1..6 ('' = '<ns>_joint_')")
+    prefix = declare(
+        node,
+        'joint_name_prefix',
+        '',
+        "Expected joint names: <prefix>1..6 for the thesis arm ('' = '<ns>_joint_'), "
+        "<prefix><URDF joint name> for a URDF arm ('' = '<ns>_')",
+    )
     require(clock_mode in CLOCK_MODES, 'clock_mode', f'expected one of {list(CLOCK_MODES)}, got {clock_mode!r}')
     reject_unknown_parameters(node)
     ns = node.get_namespace().strip('/').rsplit('/', 1)[-1] or default_namespace
-    return scenario_file, clock_mode, [f'{prefix or ns + "_joint_"}{i}' for i in range(1, joint_count + 1)]
+    return scenario_file, clock_mode, prefix, ns
 
 
 def one_line(text: object) -> str:

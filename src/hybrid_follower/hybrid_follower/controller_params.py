@@ -209,8 +209,9 @@ def tuning_point(model: ArmModel, scenario: Any, guess: np.ndarray, n: int) -> d
     normal = np.asarray(scenario.wall.normal, dtype=float)
     pose[:3] += (scenario.wall.offset - rho - normal @ pose[:3]) * normal
     q_c = solve_ik(model, pose, guess)
-    terms = model.terms(model.new_data(), q_c, np.zeros(6))
-    st = task_state(terms, np.zeros(6))
+    zero = np.zeros_like(q_c)
+    terms = model.terms(model.new_data(), q_c, zero)
+    st = task_state(terms, zero)
     w = float(mobility_tensor(st.analytical_jacobian, terms.mass_matrix, terms.jacobian)[n, n])
     return {'contact_pose': pose, 'gain_configuration': q_c, 'w': w, 'wall_stiffness': k0}
 

@@ -211,7 +211,7 @@ class RaibertCraigController(_IntegralLaw):
         except UnreachablePoseError as exc:
             raise ConfigError(f'controllers.raibert_craig.gain_pose: {exc}') from None
         self.gain_configuration = q_c
-        self.gain_matrix = model.terms(model.new_data(), q_c, np.zeros(6)).mass_matrix  # M_c
+        self.gain_matrix = model.terms(model.new_data(), q_c, np.zeros_like(q_c)).mass_matrix  # M_c
 
     def compute(self, q, qd, leader: LeaderMotion, wrench, force_desired, wrench_frame: str = 'world') -> HybridOutput:
         p = self.params

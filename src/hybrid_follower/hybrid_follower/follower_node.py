@@ -122,6 +122,7 @@ from dataclasses import replace
 
 import numpy as np
 from arm_sim.model import ArmModel
+from arm_sim.robot_config import graph_joint_names
 from geometry_msgs.msg import WrenchStamped
 from hybrid_common.conversions import JointStateWriter, wrench_vector
 from hybrid_common.graph import (
@@ -195,12 +196,18 @@ class FollowerNode(CountsDrops, FlushesLoopTiming, Node):
         self.sensor_frame = scenario.sensor_frame
         self.force_reference = scenario.follower.force_reference
         self.world_frame = params.world_frame
-        self.follower_names, self.leader_names = list(params.follower_names), list(params.leader_names)
+        self.follower_names = graph_joint_names(
+            scenario.robot, params.follower_joint_prefix, params.follower_namespace.strip('/')
+        )
+        self.leader_names = graph_joint_names(
+            scenario.leader_robot, params.leader_joint_prefix, params.leader_namespace.strip('/')
+        )
         self.measured_acceleration = params.measured_acceleration
         self.realtime = params.realtime
         config = scenario.follower.control
         self.model = ArmModel(scenario.robot)
-        self.observer = LeaderObserver(self.model, scenario.leader_transform, config.min_cos_theta)
+        leader_model = self.model if scenario.leader_robot is scenario.robot else ArmModel(scenario.leader_robot)
+        self.observer = LeaderObserver(leader_model, scenario.leader_transform, config.min_cos_theta)
         self.safety = params.safety
         self.safe = SafeController(
             self.model,

@@ -14,7 +14,6 @@ from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
-from arm_sim.robot_config import N_JOINTS
 from hybrid_common.graph import ACCELERATION_SOURCES, CLOCK_MODES
 from hybrid_common.parameters import ParameterError, declare, reject_unknown_parameters, require
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
@@ -49,8 +48,8 @@ class FollowerParameters:
     scenario_file: str
     follower_namespace: str  # '/follower'
     leader_namespace: str  # '/leader'
-    follower_names: tuple[str, ...]
-    leader_names: tuple[str, ...]
+    follower_joint_prefix: str  # joint names: arm_sim.robot_config.graph_joint_names(robot, prefix, namespace)
+    leader_joint_prefix: str
     leader_acceleration: str  # one of ACCELERATION_SOURCES
     clock_mode: str  # one of CLOCK_MODES
     world_frame: str
@@ -109,17 +108,14 @@ def on_set_parameters(params: list[Parameter]) -> SetParametersResult:
     return SetParametersResult(successful=reason is None, reason=reason or '')
 
 
-def _joint_names(prefix: str, namespace: str) -> tuple[str, ...]:
-    return tuple(f'{prefix or namespace.strip("/") + "_joint_"}{i}' for i in range(1, N_JOINTS + 1))
-
-
 def declare_follower_parameters(node: Node) -> FollowerParameters:
     """Declare and validate the read-only parameters (the scenario is loaded after this)."""
     scenario_file = declare(node, 'scenario_file', '', 'Scenario name (config/scenarios) or scenario file path')
     fns = declare(node, 'follower_namespace', 'follower', 'Namespace of the follower plant and sensor')
     lns = declare(node, 'leader_namespace', 'leader', 'Namespace of the leader plant')
-    fprefix = declare(node, 'follower_joint_prefix', '', "Follower joint names <prefix>1..6 ('' = '<ns>_joint_')")
-    lprefix = declare(node, 'leader_joint_prefix', '', "Leader joint names <prefix>1..6 ('' = '<ns>_joint_')")
+    names = "<prefix>1..6 (thesis arm, '' = '<ns>_joint_') or <prefix><URDF joint name> ('' = '<ns>_')"
+    fprefix = declare(node, 'follower_joint_prefix', '', f'Follower joint names {names}')
+    lprefix = declare(node, 'leader_joint_prefix', '', f'Leader joint names {names}')
     acc_source = declare(
         node,
         'leader_acceleration',
@@ -156,8 +152,8 @@ def declare_follower_parameters(node: Node) -> FollowerParameters:
         scenario_file,
         '/' + fns.strip('/'),
         '/' + lns.strip('/'),
-        _joint_names(fprefix, fns),
-        _joint_names(lprefix, lns),
+        fprefix,
+        lprefix,
         acc_source,
         clock_mode,
         world_frame,

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from arm_sim.robot_config import RobotConfig
+from arm_sim.robot_config import RobotDescription
 from arm_sim.task_space import RigidTransform
 from arm_sim.world import load_world
 from hybrid_common.config import ConfigError, as_mapping, check_keys
@@ -23,7 +23,7 @@ from hybrid_follower.hybrid import HybridConfig
 
 FOLLOWER_REQUIRED = frozenset({'controller', 'selection_force', 'gains'})
 FOLLOWER_OPTIONAL = frozenset(
-    {'selection_position', 'force_reference', 'jacobian_damping', 'min_cos_theta', 'controller_params'}
+    {'selection_position', 'force_reference', 'jacobian_damping', 'min_cos_theta', 'controller_params', 'nullspace'}
 )
 
 
@@ -55,7 +55,8 @@ class FollowerSpec:
 class FollowerSetup:
     """The follower controller's view of a scenario."""
 
-    robot: RobotConfig
+    robot: RobotDescription
+    leader_robot: RobotDescription
     control_period: float
     follower: FollowerSpec
     leader_transform: RigidTransform  # leader base -> follower world
@@ -70,4 +71,6 @@ def load_follower_setup(name_or_path: str | Path) -> FollowerSetup:
         sensor = SensorConfig.from_dict(source.get('sensor', {}))
     except ConfigError as exc:
         raise ConfigError(f'{Path(str(name_or_path)).name}: {exc}') from None
-    return FollowerSetup(world.robot, world.control_period, follower, world.leader_start.transform, sensor.frame_id)
+    return FollowerSetup(
+        world.robot, world.leader_robot, world.control_period, follower, world.leader_start.transform, sensor.frame_id
+    )

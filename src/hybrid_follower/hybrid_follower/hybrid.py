@@ -35,7 +35,15 @@ from arm_sim.euler import (
     wrap_angle,
 )
 from arm_sim.model import LWA, ArmModel
-from arm_sim.task_space import JACOBIAN_DAMPING, RigidTransform, leader_task_motion
+from arm_sim.task_space import (
+    JACOBIAN_DAMPING,
+    NULLSPACE_DAMPING,
+    NULLSPACE_STIFFNESS,
+    NullspaceGains,
+    RigidTransform,
+    leader_task_motion,
+    nullspace_torque,
+)
 from hybrid_common.config import ConfigError, as_mapping, as_positive, as_vector, check_keys, choice
 
 DEFAULT_CONTROLLER = 'hybrid_thesis'
@@ -71,6 +79,7 @@ class HybridConfig:
     min_cos_theta: float = MIN_COS_THETA  # Euler-representation guard (raise threshold)
     # Overrides of a comparison law's gains (merged over config/controllers.yaml); unused by HybridController.
     controller_params: dict[str, Any] | None = None
+    nullspace: NullspaceGains = field(default_factory=NullspaceGains)  # redundant arms (n > 6) only
 
     def __post_init__(self) -> None:
         s = np.asarray(self.selection_force)
@@ -109,7 +118,18 @@ class HybridConfig:
             as_positive(data.get('jacobian_damping', JACOBIAN_DAMPING), f'{key}.jacobian_damping', allow_zero=True),
             _min_cos_theta(data.get('min_cos_theta', MIN_COS_THETA), f'{key}.min_cos_theta'),
             params,
+            nullspace_from_dict(data.get('nullspace', {}), f'{key}.nullspace'),
         )
+
+
+def nullspace_from_dict(data: object, key: str) -> NullspaceGains:
+    """``nullspace: {stiffness: k_n [1/s²], damping: d_n [1/s]}`` (defaults: arm_sim.task_space)."""
+    data = as_mapping(data, key)
+    check_keys(data, key, set(), {'stiffness', 'damping'})
+    return NullspaceGains(
+        as_positive(data.get('stiffness', NULLSPACE_STIFFNESS), f'{key}.stiffness', allow_zero=True),
+        as_positive(data.get('damping', NULLSPACE_DAMPING), f'{key}.damping', allow_zero=True),
+    )
 
 
 def _min_cos_theta(value: Any, key: str) -> float:
@@ -243,6 +263,11 @@ class HybridController:
         self._euler_map = np.eye(6)
         self._euler_map[3, 5] = 1.0  # B^-1 row φ̇ = [cφ tθ, sφ tθ, 1]
         self._euler_map[4, 5] = self._euler_map[5, 5] = 0.0
+        self._redundant = model.n_joints > 6  # null-space posture term (nullspace_torque)
+        self._sensor_offset = model.sensor_in_tool is not None  # F/T sensor frame != tool frame
+        if self._redundant:
+            self._rest = model.rest_posture if model.rest_posture is not None else np.zeros(model.n_joints)
+            self._lower = np.tril_indices(model.n_joints, -1)
 
     @property
     def previous_euler(self) -> tuple[float, ...] | None:
@@ -295,6 +320,8 @@ class HybridController:
         pose = np.array((px, py, pz, phi, theta, psi))  # X (4.8)
         # X_e = X_l - X (4.21), angles wrapped to (-π, π]
         x_e = np.array((l0 - px, l1 - py, l2 - pz, wrap_angle(l3 - phi), wrap_angle(l4 - theta), wrap_angle(l5 - psi)))
+        if self._sensor_offset and wrench_frame == 'sensor':
+            wrench = self.model.sensor_wrench_in_tool_frame(wrench)  # about the tool point, tool frame
         force = _world_wrench(wrench, wrench_frame, placement)
         xd_e = leader.velocity - velocity  # 4.23
         f_e = force_desired - force  # 4.22
@@ -317,5 +344,9 @@ class HybridController:
         tau = pin.rnea(model, data, q, qd, y)  # M y + C q̇ + g  (4.29)
         if self._use_force:
             tau += np.dot(jac_t, force)
+        if self._redundant:  # + (I - J^T J̄^T) τ_0: steers the self-motion, no task acceleration
+            mass = data.M.copy()
+            mass[self._lower] = mass.T[self._lower]
+            tau += nullspace_torque(mass, jac, q, qd, self._rest, self.config.nullspace, self._damping)
         self._euler = (phi, theta, psi)
         return HybridOutput(tau, pose, velocity, x_e, xd_e, f_e, u, force)

@@ -36,7 +36,14 @@ from __future__ import annotations
 import numpy as np
 from arm_sim.euler import MIN_COS_THETA
 from arm_sim.model import ArmModel, ArmTerms
-from arm_sim.task_space import TaskState, inverse_dynamics_torque, mobility_tensor, pose_error, task_state
+from arm_sim.task_space import (
+    TaskState,
+    inverse_dynamics_torque,
+    mobility_tensor,
+    nullspace_torque,
+    pose_error,
+    task_state,
+)
 from hybrid_common.config import ConfigError
 from wall_sensor.sensor import sensor_to_world
 
@@ -169,6 +176,8 @@ class ThesisLaw:
     ) -> HybridOutput:
         """τ for the measured state; ``wrench`` in ``wrench_frame`` (see :func:`world_force`)."""
         terms = self.model.terms(self.data, q, qd)
+        if wrench_frame == 'sensor':  # a sensor frame offset from the tool: the wrench about the tool point
+            wrench = self.model.sensor_wrench_in_tool_frame(wrench)
         out = hybrid_law(
             terms,
             qd,
@@ -178,6 +187,11 @@ class ThesisLaw:
             self.config,
             self.previous_euler,
         )
+        if self.model.n_joints > 6:  # redundant arm: + the null-space posture term (not in the thesis)
+            rest = self.model.rest_posture if self.model.rest_posture is not None else np.zeros(self.model.n_joints)
+            out.torque = out.torque + nullspace_torque(
+                terms.mass_matrix, terms.jacobian, q, qd, rest, self.config.nullspace, self.config.jacobian_damping
+            )
         self.previous_euler = out.pose[3:]
         return out
 

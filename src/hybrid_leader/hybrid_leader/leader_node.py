@@ -33,7 +33,7 @@ import time
 
 from arm_sim.model import ArmModel
 from arm_sim.plant import saturate
-from arm_sim.robot_config import N_JOINTS
+from arm_sim.robot_config import graph_joint_names
 from hybrid_common.conversions import JointStateWriter
 from hybrid_common.graph import CONTROLLER, CONTROLLER_LOOP_TIMING, JOINT_COMMAND, JOINT_STATES
 from hybrid_common.inputs import CountsDrops, DropCounter, StateInput
@@ -54,10 +54,11 @@ class LeaderNode(CountsDrops, FlushesLoopTiming, Node):
 
     def __init__(self, scenario: LeaderSetup | None = None, node_name: str = 'leader_controller', **kwargs) -> None:
         super().__init__(node_name, **kwargs)
-        scenario_file, clock_mode, self.joint_names = declare_graph_node(self, 'leader', N_JOINTS)
+        scenario_file, clock_mode, prefix, arm = declare_graph_node(self, 'leader')
         if scenario is None:
             require(bool(scenario_file), 'scenario_file', 'required (a scenario name or a file path)')
             scenario = load_leader_setup(scenario_file)
+        self.joint_names = graph_joint_names(scenario.robot, prefix, arm)
         self.period = scenario.control_period
         self.limits = scenario.robot.torque_limits
         self.controller = TrackingController(ArmModel(scenario.robot), scenario.trajectory, scenario.gains)

@@ -2,6 +2,9 @@
 
 τ_l = C q̇ + g + M J_a^-1 (Ẍ_d + K_d Ẋ_e + K_p X_e - J̇_a q̇)   (the thesis's 4.29 with S_p = I)
 
+A redundant leader (n > 6 joints) adds the dynamically consistent null-space posture term
+:func:`arm_sim.task_space.nullspace_torque` toward its robot's rest posture (default gains).
+
 The leader knows nothing of the followers (thesis 2.2.1); its gains are its own.
 """
 
@@ -12,8 +15,15 @@ from pathlib import Path
 
 import numpy as np
 from arm_sim.model import ArmModel
-from arm_sim.robot_config import RobotConfig
-from arm_sim.task_space import JACOBIAN_DAMPING, inverse_dynamics_torque, pose_error, task_state
+from arm_sim.robot_config import RobotDescription
+from arm_sim.task_space import (
+    JACOBIAN_DAMPING,
+    NullspaceGains,
+    inverse_dynamics_torque,
+    nullspace_torque,
+    pose_error,
+    task_state,
+)
 from arm_sim.trajectory import Trajectory
 from arm_sim.world import load_world
 from hybrid_common.config import ConfigError, as_mapping, as_positive, as_vector, check_keys
@@ -45,6 +55,8 @@ class TrackingController:
         self.trajectory = trajectory
         self.gains = gains
         self._euler: np.ndarray | None = None
+        self.nullspace = NullspaceGains() if model.n_joints > 6 else None
+        self._rest = model.rest_posture if model.rest_posture is not None else np.zeros(model.n_joints)
 
     def compute(self, t: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         terms = self.model.terms(self.data, q, qd)
@@ -52,14 +64,19 @@ class TrackingController:
         self._euler = state.pose[3:]
         x_d, xd_d, xdd_d = self.trajectory.sample(t)
         u = xdd_d + self.gains.K_d * (xd_d - state.velocity) + self.gains.K_p * pose_error(x_d, state.pose)
-        return inverse_dynamics_torque(terms, state, u, self.gains.jacobian_damping)
+        tau = inverse_dynamics_torque(terms, state, u, self.gains.jacobian_damping)
+        if self.nullspace is not None:
+            tau = tau + nullspace_torque(
+                terms.mass_matrix, terms.jacobian, q, qd, self._rest, self.nullspace, self.gains.jacobian_damping
+            )
+        return tau
 
 
 @dataclass(frozen=True)
 class LeaderSetup:
     """What the leader controller reads from a scenario file: the arm, the period, X_d(t), its gains."""
 
-    robot: RobotConfig
+    robot: RobotDescription
     control_period: float
     trajectory: Trajectory
     gains: TrackingGains
@@ -73,4 +90,4 @@ def load_leader_setup(name_or_path: str | Path) -> LeaderSetup:
         gains = TrackingGains.from_dict(leader.get('gains'), 'leader.gains')
     except ConfigError as exc:
         raise ConfigError(f'{Path(str(name_or_path)).name}: {exc}') from None
-    return LeaderSetup(world.robot, world.control_period, world.leader_start.trajectory, gains)
+    return LeaderSetup(world.leader_robot, world.control_period, world.leader_start.trajectory, gains)

@@ -2,8 +2,13 @@
 
 The contact model gives F, the wrench the flange applies to the wall (world frame, about the
 flange origin). A real sensor measures the wrench the environment exerts *on the sensor*,
-expressed in the sensor frame (= the flange frame here): w_s = -[R^T f; R^T m]. The controller
-converts back with :func:`sensor_to_world` (F = -[R f_s; R m_s]).
+expressed in the sensor frame (= the flange frame for the thesis arm): w_s = -[R^T f; R^T m]. The
+controller converts back with :func:`sensor_to_world` (F = -[R f_s; R m_s]). A URDF arm may name a
+sensor frame offset from the tool point (``robot.sensor_frame``): the reading is then about the sensor
+origin, in the sensor frame (:meth:`arm_sim.model.ArmModel.tool_wrench_in_sensor_frame`).
+
+On the MuJoCo plant the raw reading is MuJoCo's own force/torque sensor (the plant node publishes it);
+:meth:`ForceTorqueSensor.condition` applies the same noise, bias and filter to it.
 
 Options (all off by default, for thesis reproduction): Gaussian noise σ per axis, a constant bias
 and a first-order low-pass filter with cut-off f_c (discretised exactly for the sample period).
@@ -18,7 +23,7 @@ from pathlib import Path
 import numpy as np
 from arm_sim.contact import Wall, WallConfig
 from arm_sim.model import ArmModel
-from arm_sim.robot_config import RobotConfig
+from arm_sim.robot_config import RobotDescription
 from arm_sim.world import load_world
 from hybrid_common.config import ConfigError, as_int, as_mapping, as_positive, as_vector, check_keys
 
@@ -75,7 +80,11 @@ class ForceTorqueSensor:
         """The 6-vector [force; torque] the sensor reports for this state."""
         p, v = self.model.flange_point_state(self.data, q, qd)
         rotation = self.data.oMf[self.model.flange_frame_id].rotation
-        wrench = world_to_sensor(self.wall.wrench(p, v), rotation)
+        wrench = self.model.tool_wrench_in_sensor_frame(world_to_sensor(self.wall.wrench(p, v), rotation))
+        return self.condition(wrench)
+
+    def condition(self, wrench: np.ndarray) -> np.ndarray:
+        """Noise, bias and low-pass filter (the configured options) applied to a raw sensor-frame reading."""
         c = self.config
         if c.noise_std.any():
             wrench = wrench + self._rng.normal(0.0, 1.0, 6) * c.noise_std
@@ -91,7 +100,7 @@ class ForceTorqueSensor:
 class SensorSetup:
     """What the sensor node reads from a scenario file: the arm, the wall, the period, the options."""
 
-    robot: RobotConfig
+    robot: RobotDescription
     wall: WallConfig
     control_period: float
     sensor: SensorConfig

@@ -36,7 +36,7 @@ import time
 
 from arm_sim.contact import Wall
 from arm_sim.model import ArmModel
-from arm_sim.robot_config import N_JOINTS
+from arm_sim.robot_config import graph_joint_names
 from geometry_msgs.msg import WrenchStamped
 from hybrid_common.conversions import set_wrench
 from hybrid_common.graph import JOINT_STATES, SENSOR, SENSOR_LOOP_TIMING, WRENCH
@@ -57,10 +57,11 @@ class WallSensorNode(CountsDrops, FlushesLoopTiming, Node):
 
     def __init__(self, scenario: SensorSetup | None = None, node_name: str = 'wall_sensor', **kwargs) -> None:
         super().__init__(node_name, **kwargs)
-        scenario_file, clock_mode, self.joint_names = declare_graph_node(self, 'follower', N_JOINTS)
+        scenario_file, clock_mode, prefix, arm = declare_graph_node(self, 'follower')
         if scenario is None:
             require(bool(scenario_file), 'scenario_file', 'required (a scenario name or a file path)')
             scenario = load_sensor_setup(scenario_file)
+        self.joint_names = graph_joint_names(scenario.robot, prefix, arm)
         self.period = scenario.control_period
         self.frame_id = scenario.sensor.frame_id
         self.sensor = ForceTorqueSensor(
