@@ -4,11 +4,11 @@ robot:
     Panda, URDF panda_description/urdf/panda.urdf. World frame = panda_link0 (z up). Tool point at
     panda_hand_tcp (between the fingertips), wrist F/T sensor at the flange panda_link8 (0.1034 m
     behind it, so the sensor reads the contact torque of that lever). The two finger joints are
-    locked closed; the 7th arm joint is redundancy, held by the follower's null-space posture term.
+    locked closed; the 7th arm joint is redundancy, held by the controllers' null-space posture term
+    (no rest_posture here: each controller holds the configuration its arm started in).
   urdf: panda
   base_frame: panda_link0
   tool_frame: panda_hand_tcp
   sensor_frame: panda_link8
   locked_joints: {panda_finger_joint1: 0.0, panda_finger_joint2: 0.0}
-  rest_posture: [0.0, -0.785398, 0.0, -2.356194, 0.0, 1.570796, 0.785398]   # Franka's "ready" pose
   gravity: [0.0, 0.0, -9.81]

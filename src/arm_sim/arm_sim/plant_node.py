@@ -9,7 +9,8 @@ Parameters (read-only, validated at start-up; a bad value names the parameter an
     ``scenario_file`` (string)  scenario name from ``config/scenarios/`` or a path to a scenario file
     ``arm`` (string)            'leader' or 'follower'; '' (default) = the last part of the namespace.
                                 The follower has the scenario's wall, the leader none.
-    ``joint_name_prefix``       joint names are ``<prefix>1..6``; '' (default) = '<arm>_joint_'
+    ``joint_name_prefix``       joint names: thesis arm ``<prefix>1..6`` ('' = '<ns>_joint_'), URDF arm
+                                ``<prefix><URDF name>`` ('' = '<ns>_'); <ns>: the namespace's last part, else ``arm``
     ``clock_mode`` (string)     'lockstep' (default) or 'realtime'
     ``steps`` (int)             realtime only: exit 0 after this many periods (0, default: run until stopped)
     ``command_timeout_periods`` (int)  realtime only: with no new command for this many periods the
@@ -130,7 +131,10 @@ class PlantNode(CountsDrops, FlushesLoopTiming, Node):
         self.arm = arm
         self.clock_mode = clock_mode
         self.period = scenario.control_period
-        self.joint_names = graph_joint_names(scenario.leader_robot if arm == 'leader' else scenario.robot, prefix, arm)
+        names_of = self.get_namespace().strip('/').rsplit('/', 1)[-1] or arm  # as the sensor and controllers
+        self.joint_names = graph_joint_names(
+            scenario.leader_robot if arm == 'leader' else scenario.robot, prefix, names_of
+        )
         self._build_plant(scenario)
         self._connect()
         self.get_logger().info(f'{arm} plant ready ({clock_mode}, T = {self.period} s, joints {self.joint_names[0]}..)')
@@ -143,7 +147,8 @@ class PlantNode(CountsDrops, FlushesLoopTiming, Node):
             self,
             'joint_name_prefix',
             '',
-            "Joint names: <prefix>1..6 for the thesis arm ('' = '<arm>_joint_'), <prefix><URDF name> ('' = '<arm>_')",
+            "Joint names: <prefix>1..6 for the thesis arm ('' = '<ns>_joint_'), <prefix><URDF name> ('' = '<ns>_'); "
+            '<ns> = the last part of the namespace, else the arm',
         )
         clock_mode = declare(self, 'clock_mode', 'lockstep', "'lockstep' (advance on /clock + command) or 'realtime'")
         self.realtime_steps = declare(

@@ -11,11 +11,20 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import eigenpy
 import numpy as np
 
-from arm_sim.euler import MIN_COS_THETA, b_dot_times, b_matrix_inverse, euler_zyx, wrap_angle
+from arm_sim.euler import (
+    MIN_COS_THETA,
+    b_dot_times,
+    b_matrix,
+    b_matrix_inverse,
+    euler_zyx,
+    rotation_zyx,
+    wrap_angle,
+)
 from arm_sim.model import ArmTerms
 
 JACOBIAN_DAMPING = 1e-6
@@ -192,10 +201,16 @@ NULLSPACE_DAMPING = 10.0
 
 @dataclass(frozen=True)
 class NullspaceGains:
-    """Posture PD of a redundant arm's self-motion: q̈_0 = k_n (q_rest - q) - d_n q̇ (mass-scaled)."""
+    """Posture PD of a redundant arm's self-motion: q̈_0 = k_n (q_rest - q) - d_n q̇ (mass-scaled).
+
+    ``rest_posture`` q_rest; None: the robot file's ``rest_posture``, or if it has none the configuration
+    the arm was in at the controller's first step (the redundancy is held where it started). Choose one
+    the task can reach close to: the posture term only acts in the null space, so a far rest keeps
+    pulling the self-motion against the joint limits."""
 
     stiffness: float = NULLSPACE_STIFFNESS
     damping: float = NULLSPACE_DAMPING
+    rest_posture: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         if not (self.stiffness >= 0 and self.damping >= 0 and math.isfinite(self.stiffness + self.damping)):
@@ -225,3 +240,36 @@ def nullspace_torque(
         inverse_inertia = inverse_inertia + damping * _EYE6
     jbar_t_tau0 = np.linalg.solve(inverse_inertia, minv_jt.T @ tau0)  # J̄^T τ_0 = Λ J M^-1 τ_0
     return tau0 - jacobian.T @ jbar_t_tau0
+
+
+class BaseFrameTrajectory:
+    """A trajectory X_d(t) given in the follower's world, sampled in a leader's base frame.
+
+    The leader's controller tracks X_d in its own base; ``transform`` maps leader-base coordinates into
+    the world (``leader.transform``): p_b = R^T (p - t), R_b = R^T R(Θ), ω_b = R^T ω, ω̇_b = R^T ω̇ with
+    ω = B(Θ) Θ̇ and ω̇ = B Θ̈ + Ḃ Θ̇ (4.5), and the Euler rates re-derived in the base (4.6).
+    """
+
+    def __init__(self, trajectory: Any, transform: RigidTransform) -> None:
+        self.trajectory = trajectory
+        self.transform = transform
+        self._euler: np.ndarray | None = None
+
+    def sample(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        pose, vel, acc = self.trajectory.sample(t)
+        if self.transform.is_identity:
+            return pose, vel, acc
+        rot_t, trans = self.transform.rotation.T, self.transform.translation
+        theta, theta_dot, theta_ddot = pose[3:], vel[3:], acc[3:]
+        omega = b_matrix(theta) @ theta_dot
+        omega_dot = b_matrix(theta) @ theta_ddot + np.array(_b_dot_times(theta, theta_dot))
+        theta_b = euler_zyx(rot_t @ rotation_zyx(theta), self._euler)
+        self._euler = theta_b
+        b_inv = b_matrix_inverse(theta_b)
+        theta_dot_b = b_inv @ (rot_t @ omega)
+        theta_ddot_b = euler_acceleration(theta_b, theta_dot_b, b_inv, rot_t @ omega_dot)
+        return (
+            np.concatenate([rot_t @ (pose[:3] - trans), theta_b]),
+            np.concatenate([rot_t @ vel[:3], theta_dot_b]),
+            np.concatenate([rot_t @ acc[:3], theta_ddot_b]),
+        )

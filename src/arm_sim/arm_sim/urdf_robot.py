@@ -9,7 +9,8 @@ Robot file (YAML, the same ``robot:`` top-level key as the thesis's DH ``config/
       tool_frame: tool0              # end-effector point: X, the contact point, J
       sensor_frame: tool0            # wrist F/T sensor frame (rigidly attached to the tool frame's link)
       locked_joints: {}              # non-arm joints fixed at a value, e.g. Panda fingers {panda_finger_joint1: 0.0}
-      rest_posture: [...]            # q_rest of the null-space posture term (redundant arms; default: mid-range)
+      rest_posture: [...]            # q_rest of the null-space posture term (redundant arms; default: none,
+                                     # the controllers then hold the configuration the arm started in)
       gravity: [0, 0, -9.81]         # in the base frame
 
 The pinocchio model is built once per robot file (``buildModelFromUrdf``, then ``buildReducedModel`` for
@@ -50,7 +51,7 @@ class UrdfRobotConfig:
     sensor_frame: str
     locked_joints: tuple[tuple[str, float], ...]
     gravity: np.ndarray
-    rest_posture: np.ndarray
+    rest_posture: np.ndarray | None
     joint_names: tuple[str, ...]
     limits: JointLimits
     name: str
@@ -87,7 +88,7 @@ class UrdfRobotConfig:
             if not limits.contains(rest):
                 raise ConfigError(f'{key}.rest_posture: {rest.tolist()} is outside the joint limits of {path.name}')
         else:
-            rest = mid_range(limits)
+            rest = None
         return cls(
             path,
             frames['base_frame'],
@@ -100,12 +101,6 @@ class UrdfRobotConfig:
             limits,
             str(data.get('name', model.name)),
         )
-
-
-def mid_range(limits: JointLimits) -> np.ndarray:
-    """The middle of each joint's range (0 for an unbounded joint): the default rest posture."""
-    finite = np.isfinite(limits.lower) & np.isfinite(limits.upper)
-    return np.where(finite, 0.5 * (np.where(finite, limits.lower, 0.0) + np.where(finite, limits.upper, 0.0)), 0.0)
 
 
 def model_limits(model: pin.Model) -> JointLimits:

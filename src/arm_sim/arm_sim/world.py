@@ -164,7 +164,7 @@ class WorldSpec:
         initial_guess = as_vector(data['initial_guess'], 'initial_guess', robot.n_joints)
         if len(leader_start.initial_guess) != leader_robot.n_joints:
             raise ConfigError(
-                f'leader.initial_guess: expected {leader_robot.n_joints} entries (the leader arm\'s joints), '
+                f"leader.initial_guess: expected {leader_robot.n_joints} entries (the leader arm's joints), "
                 f'got {len(leader_start.initial_guess)}'
             )
         return cls(
@@ -201,11 +201,13 @@ def initial_states(model: ArmModel, spec: Any, leader_model: ArmModel | None = N
     """IK for X(0) (follower) and the leader's start (on its trajectory, or at X(0)).
 
     ``spec`` is a :class:`WorldSpec` or anything with ``initial_pose``, ``initial_guess`` and
-    ``leader_start`` (hybrid_follower's Scenario). ``leader_model``: the leader arm's model when it is
-    not the follower's (``leader.robot_file``). A pose out of reach raises
+    ``leader_start`` (hybrid_follower's Scenario). ``leader_model``: the leader arm's model (default: built
+    from ``spec.leader_robot`` when that is not the follower's robot, ``leader.robot_file``). A pose out of reach raises
     :class:`arm_sim.ik.UnreachablePoseError` naming the scenario key.
     """
-    leader_model = model if leader_model is None else leader_model
+    if leader_model is None:
+        leader_robot = getattr(spec, 'leader_robot', None)
+        leader_model = model if leader_robot is None or leader_robot is model.config else ArmModel(leader_robot)
     try:
         follower_q = solve_ik(model, spec.initial_pose, spec.initial_guess)
     except UnreachablePoseError as exc:
@@ -217,7 +219,7 @@ def initial_states(model: ArmModel, spec: Any, leader_model: ArmModel | None = N
         if leader_model is model and leader.transform.is_identity:
             return InitialStates(follower_q.copy(), np.zeros(n_leader), follower_q)
         pose, vel = np.asarray(spec.initial_pose, dtype=float), np.zeros(6)
-        key = 'leader.start (the follower\'s initial_pose, in the leader base)'
+        key = "leader.start (the follower's initial_pose, in the leader base)"
     else:
         pose, vel, _ = leader.trajectory.sample(0.0)
         key = 'leader.trajectory (its pose at t = 0, in the leader base)'

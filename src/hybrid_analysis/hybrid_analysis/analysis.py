@@ -76,7 +76,7 @@ def task_errors(ts: np.ndarray, cols: dict[str, int] = COL) -> np.ndarray:
 def task_velocities(model: ArmModel, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
     """Ẋ = J_a q̇ per row (for the velocity-error plots)."""
     data = model.new_data()
-    out = np.empty_like(qd)
+    out = np.empty((len(qd), 6))
     prev = None
     for k in range(len(q)):
         st = task_state(model.terms(data, q[k], qd[k]), qd[k], prev)

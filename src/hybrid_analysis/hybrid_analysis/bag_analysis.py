@@ -160,9 +160,7 @@ class _RowAssembler:
         self.model = ArmModel(scenario.robot)
         self.data = self.model.new_data()
         leader_model = self.model if scenario.leader_robot is scenario.robot else ArmModel(scenario.leader_robot)
-        self.observer = LeaderObserver(
-            leader_model, scenario.leader.transform, scenario.follower.control.min_cos_theta
-        )
+        self.observer = LeaderObserver(leader_model, scenario.leader.transform, scenario.follower.control.min_cos_theta)
         desired_topic = FORCE_DESIRED.in_namespace(follower)
         self.desired = read_messages(bag, [desired_topic]).get(desired_topic, {})
         self.euler: np.ndarray | None = None

@@ -142,7 +142,6 @@ def _follower_processes(sf: str, logs: Path, mode: str, rt_steps: int, ns: str) 
                     'scenario_file': sf,
                     'arm': 'follower',
                     'clock_mode': mode,
-                    'joint_name_prefix': f'{ns}_joint_',
                     'steps': rt_steps,
                 },
             ),

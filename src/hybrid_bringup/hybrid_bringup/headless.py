@@ -16,6 +16,7 @@ import numpy as np
 from arm_sim.contact import Wall
 from arm_sim.model import ArmModel
 from arm_sim.plant import make_plant, saturate
+from arm_sim.task_space import BaseFrameTrajectory
 from arm_sim.world import InitialStates, initial_states
 from hybrid_follower.controllers import make_controller
 from hybrid_follower.hybrid import LeaderObserver
@@ -78,7 +79,9 @@ class HeadlessSimulation:
         self.leader_plant = make_plant(self.leader_model, init.leader_q, init.leader_qd, None, scenario.plant)
         self.follower_plant = make_plant(self.model, init.follower_q, None, scenario.wall, scenario.plant)
         self.leader_controller = TrackingController(
-            self.leader_model, scenario.leader.trajectory, scenario.leader.gains
+            self.leader_model,
+            BaseFrameTrajectory(scenario.leader.trajectory, scenario.leader.transform),
+            scenario.leader.gains,
         )
         self.sensor = ForceTorqueSensor(self.model, wall, scenario.sensor, scenario.control_period)
         self.observer = LeaderObserver(

@@ -123,12 +123,16 @@ class HybridConfig:
 
 
 def nullspace_from_dict(data: object, key: str) -> NullspaceGains:
-    """``nullspace: {stiffness: k_n [1/s²], damping: d_n [1/s]}`` (defaults: arm_sim.task_space)."""
+    """``nullspace: {stiffness: k_n [1/s²], damping: d_n [1/s], rest_posture: [q...]}`` (defaults:
+    arm_sim.task_space; rest_posture: the robot file's). The posture's length is checked against the
+    arm when the law is built."""
     data = as_mapping(data, key)
-    check_keys(data, key, set(), {'stiffness', 'damping'})
+    check_keys(data, key, set(), {'stiffness', 'damping', 'rest_posture'})
+    rest = data.get('rest_posture')
     return NullspaceGains(
         as_positive(data.get('stiffness', NULLSPACE_STIFFNESS), f'{key}.stiffness', allow_zero=True),
         as_positive(data.get('damping', NULLSPACE_DAMPING), f'{key}.damping', allow_zero=True),
+        None if rest is None else as_vector(rest, f'{key}.rest_posture', None),
     )
 
 
@@ -265,9 +269,15 @@ class HybridController:
         self._euler_map[4, 5] = self._euler_map[5, 5] = 0.0
         self._redundant = model.n_joints > 6  # null-space posture term (nullspace_torque)
         self._sensor_offset = model.sensor_in_tool is not None  # F/T sensor frame != tool frame
+        rest = config.nullspace.rest_posture
+        self._configured_rest = rest if rest is not None else model.rest_posture
+        self._rest: np.ndarray | None = self._configured_rest  # None: latched at the first step
         if self._redundant:
-            self._rest = model.rest_posture if model.rest_posture is not None else np.zeros(model.n_joints)
             self._lower = np.tril_indices(model.n_joints, -1)
+        if rest is not None and len(rest) != model.n_joints:
+            raise ConfigError(
+                f'follower.nullspace.rest_posture: expected {model.n_joints} entries (one per joint), got {len(rest)}'
+            )
 
     @property
     def previous_euler(self) -> tuple[float, ...] | None:
@@ -279,8 +289,9 @@ class HybridController:
         self._euler = None if value is None else tuple(float(v) for v in value)
 
     def reset(self) -> None:
-        """Forget the Euler continuity (the law has no other internal state)."""
+        """Forget the Euler continuity (and a latched null-space rest posture; the law has no other state)."""
         self._euler = None
+        self._rest = self._configured_rest
 
     def compute(
         self,
@@ -345,6 +356,8 @@ class HybridController:
         if self._use_force:
             tau += np.dot(jac_t, force)
         if self._redundant:  # + (I - J^T J̄^T) τ_0: steers the self-motion, no task acceleration
+            if self._rest is None:
+                self._rest = np.array(q, dtype=float)  # hold the redundancy where the arm started
             mass = data.M.copy()
             mass[self._lower] = mass.T[self._lower]
             tau += nullspace_torque(mass, jac, q, qd, self._rest, self.config.nullspace, self._damping)

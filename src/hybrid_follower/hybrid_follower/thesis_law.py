@@ -160,10 +160,14 @@ class ThesisLaw:
         self.data = model.new_data()
         self.config = config
         self.previous_euler: np.ndarray | None = None  # Θ of the last step (Euler-angle continuity)
+        rest = config.nullspace.rest_posture
+        self._configured_rest = rest if rest is not None else model.rest_posture
+        self.rest_posture = self._configured_rest  # null-space q_rest (redundant arms); None: the first q
 
     def reset(self) -> None:
-        """Forget the Euler continuity (the law has no other internal state)."""
+        """Forget the Euler continuity and a latched rest posture (the law has no other internal state)."""
         self.previous_euler = None
+        self.rest_posture = self._configured_rest
 
     def compute(
         self,
@@ -188,9 +192,16 @@ class ThesisLaw:
             self.previous_euler,
         )
         if self.model.n_joints > 6:  # redundant arm: + the null-space posture term (not in the thesis)
-            rest = self.model.rest_posture if self.model.rest_posture is not None else np.zeros(self.model.n_joints)
+            if self.rest_posture is None:
+                self.rest_posture = np.array(q, dtype=float)
             out.torque = out.torque + nullspace_torque(
-                terms.mass_matrix, terms.jacobian, q, qd, rest, self.config.nullspace, self.config.jacobian_damping
+                terms.mass_matrix,
+                terms.jacobian,
+                q,
+                qd,
+                self.rest_posture,
+                self.config.nullspace,
+                self.config.jacobian_damping,
             )
         self.previous_euler = out.pose[3:]
         return out

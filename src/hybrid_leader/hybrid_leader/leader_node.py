@@ -77,7 +77,8 @@ class LeaderNode(CountsDrops, FlushesLoopTiming, Node):
         self._command = JointStateWriter(self.joint_names)
         # created last: a matched command publisher is what the clock_node start-up takes as 'controller up'
         self._pub = self.create_publisher(JOINT_COMMAND.msg_type, JOINT_COMMAND.name, JOINT_COMMAND.profile)
-        self.get_logger().info(f'leader controller ready ({type(scenario.trajectory).__name__} reference)')
+        reference = getattr(scenario.trajectory, 'trajectory', scenario.trajectory)  # inside BaseFrameTrajectory
+        self.get_logger().info(f'leader controller ready ({type(reference).__name__} reference)')
 
     @property
     def last_k(self) -> int:

@@ -10,7 +10,7 @@ The leader knows nothing of the followers (thesis 2.2.1); its gains are its own.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -18,6 +18,7 @@ from arm_sim.model import ArmModel
 from arm_sim.robot_config import RobotDescription
 from arm_sim.task_space import (
     JACOBIAN_DAMPING,
+    BaseFrameTrajectory,
     NullspaceGains,
     inverse_dynamics_torque,
     nullspace_torque,
@@ -34,15 +35,25 @@ class TrackingGains:
     K_p: np.ndarray
     K_d: np.ndarray
     jacobian_damping: float = JACOBIAN_DAMPING
+    nullspace: NullspaceGains = field(default_factory=NullspaceGains)  # redundant leaders (n > 6) only
 
     @classmethod
     def from_dict(cls, data: object, key: str = 'leader.gains') -> TrackingGains:
         data = as_mapping(data, key)
-        check_keys(data, key, {'K_p', 'K_d'}, {'jacobian_damping'})
+        check_keys(data, key, {'K_p', 'K_d'}, {'jacobian_damping', 'nullspace'})
+        ns = as_mapping(data.get('nullspace', {}), f'{key}.nullspace')
+        check_keys(ns, f'{key}.nullspace', set(), {'stiffness', 'damping', 'rest_posture'})
+        defaults = NullspaceGains()
+        rest = ns.get('rest_posture')
         return cls(
             as_vector(data['K_p'], f'{key}.K_p', 6, positive=True),
             as_vector(data['K_d'], f'{key}.K_d', 6, positive=True),
             as_positive(data.get('jacobian_damping', JACOBIAN_DAMPING), f'{key}.jacobian_damping', allow_zero=True),
+            NullspaceGains(
+                as_positive(ns.get('stiffness', defaults.stiffness), f'{key}.nullspace.stiffness', allow_zero=True),
+                as_positive(ns.get('damping', defaults.damping), f'{key}.nullspace.damping', allow_zero=True),
+                None if rest is None else as_vector(rest, f'{key}.nullspace.rest_posture', None),
+            ),
         )
 
 
@@ -55,8 +66,13 @@ class TrackingController:
         self.trajectory = trajectory
         self.gains = gains
         self._euler: np.ndarray | None = None
-        self.nullspace = NullspaceGains() if model.n_joints > 6 else None
-        self._rest = model.rest_posture if model.rest_posture is not None else np.zeros(model.n_joints)
+        self.nullspace = gains.nullspace if model.n_joints > 6 else None
+        rest = gains.nullspace.rest_posture
+        if rest is not None and len(rest) != model.n_joints:
+            raise ConfigError(
+                f'leader.gains.nullspace.rest_posture: expected {model.n_joints} entries, got {len(rest)}'
+            )
+        self._rest = rest if rest is not None else model.rest_posture  # None: latched at the first step
 
     def compute(self, t: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         terms = self.model.terms(self.data, q, qd)
@@ -66,6 +82,8 @@ class TrackingController:
         u = xdd_d + self.gains.K_d * (xd_d - state.velocity) + self.gains.K_p * pose_error(x_d, state.pose)
         tau = inverse_dynamics_torque(terms, state, u, self.gains.jacobian_damping)
         if self.nullspace is not None:
+            if self._rest is None:
+                self._rest = np.array(q, dtype=float)  # hold the redundancy where the arm started
             tau = tau + nullspace_torque(
                 terms.mass_matrix, terms.jacobian, q, qd, self._rest, self.nullspace, self.gains.jacobian_damping
             )
@@ -90,4 +108,6 @@ def load_leader_setup(name_or_path: str | Path) -> LeaderSetup:
         gains = TrackingGains.from_dict(leader.get('gains'), 'leader.gains')
     except ConfigError as exc:
         raise ConfigError(f'{Path(str(name_or_path)).name}: {exc}') from None
-    return LeaderSetup(world.leader_robot, world.control_period, world.leader_start.trajectory, gains)
+    start = world.leader_start
+    trajectory = BaseFrameTrajectory(start.trajectory, start.transform)  # X_d(t) in the leader's own base
+    return LeaderSetup(world.leader_robot, world.control_period, trajectory, gains)
