@@ -1,12 +1,13 @@
 #!/usr/bin/env python3
 """Benchmarks: cost of one control step, plant step, headless and graph real-time factors.
 
-  python scripts/bench.py [--quick] [--json FILE] [--no-graph] [--realtime-seconds S]
+  python scripts/bench.py [--quick] [--json FILE] [--no-graph] [--no-engines] [--realtime-seconds S]
 
 Every timing is a median (and p99) over repeats, and every comparison is a ratio measured side
 by side in this same run (the machine is shared and noisy). No figure here is asserted by a test;
 ``--quick`` only shortens the runs (CI checks that the figures are produced and finite).
-The realtime runs (beside a machine-stall probe) are ``scripts/realtime_bench.py``.
+The realtime runs (beside a machine-stall probe) are ``scripts/realtime_bench.py``; the plant engines
+(builtin, MuJoCo) per robot (thesis arm, UR5, Panda) ``scripts/engine_bench.py``.
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ os.environ.setdefault('MPLBACKEND', 'Agg')
 
 import numpy as np
 import pinocchio as pin
+from engine_bench import bench_engines, print_engines
 from hybrid_bringup.headless import HeadlessSimulation
 from hybrid_bringup.scenario import Scenario, load_scenario
 from realtime_bench import bench_realtime_runs
@@ -221,6 +223,8 @@ def main(argv: list[str] | None = None) -> int:
     out: dict[str, object] = {'machine': {'cpu': cpu_name(), 'cores': os.cpu_count(), **versions()}}
     out.update(bench_control(repeats))
     out.update(bench_headless(2.0 if args.quick else 20.0))
+    if not args.no_engines:
+        out.update(bench_engines(2.0 if args.quick else 10.0, 60 if args.quick else 600, interleaved_timing))
     if not args.no_graph:
         out.update(bench_lockstep_scaling(args))
         seconds = 2.0 if args.quick else args.realtime_seconds
@@ -238,6 +242,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--quick', action='store_true', help='short runs (CI): figures produced, not precise')
     p.add_argument('--json', type=Path, help='write all figures to this JSON file')
     p.add_argument('--no-graph', action='store_true', help='skip the multi-process graph measurements')
+    p.add_argument('--no-engines', action='store_true', help='skip the builtin-vs-MuJoCo plant measurements per robot')
     p.add_argument('--followers', type=int, nargs='+', default=[1, 2, 4], help='follower counts for scaling')
     p.add_argument(
         '--realtime-seconds',
@@ -296,6 +301,7 @@ def print_table(out: dict[str, object]) -> None:
     ):
         if key in out:
             print(f'{key:32s} {out[key]:12.2f}')
+    print_engines(out)
     for s in out.get('lockstep_scaling', []):
         print(f'lockstep followers={s["followers"]}: rtf {s["lockstep_rtf"]:.2f} (wall {s["lockstep_wall_s"]:.2f} s)')
     for r in out.get('realtime', []):

@@ -10,8 +10,12 @@
   <exec_depend>hybrid_common</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>pinocchio</exec_depend>
+  <!-- pip: mujoco (plant.engine: mujoco) and example-robot-data (URDFs of the UR5, Panda, ...) -->
+  <exec_depend>python3-mujoco-pip</exec_depend>
+  <exec_depend>example-robot-data</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
+  <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>trajectory_msgs</exec_depend>

@@ -29,6 +29,7 @@ DEFAULT_SOLIMP = (0.9, 0.95, 0.001, 0.5, 2.0)
 MUJOCO_KEYS = {'timestep', 'integrator', 'solref', 'solimp', 'friction', 'tool_radius', 'cone', 'keep_joint_dynamics'}
 """The keys of ``plant.mujoco`` (all optional)."""
 
+
 @dataclass(frozen=True)
 class MujocoConfig:
     """``plant.mujoco``: MuJoCo's step, integrator and the tool/wall contact (see the module docstring).
