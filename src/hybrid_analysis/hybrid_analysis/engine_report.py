@@ -79,7 +79,7 @@ def variant(scenario: Scenario, name: str) -> Scenario:
     if name == 'mujoco default':
         return dataclasses.replace(scenario, plant=PlantConfig(engine='mujoco', mujoco={}))
     probe = HeadlessSimulation(dataclasses.replace(scenario, plant=PlantConfig(engine='mujoco', mujoco={})))
-    mass = probe.follower_plant.contact_mass
+    mass = float(probe.follower_plant.contact_mass)  # type: ignore[attr-defined]  # MuJoCo's 1/A of the contact
     k_loc = repulsive_local_stiffness(scenario)
     solref = matched_solref(k_loc, 2.0 * MATCHED_DAMPING_RATIO * math.sqrt(k_loc * mass), mass, MATCHED_IMPEDANCE)
     solimp = [MATCHED_IMPEDANCE, MATCHED_IMPEDANCE, *DEFAULT_SOLIMP[2:]]

@@ -111,7 +111,7 @@ class HeadlessSimulation:
                 previous_qdl = qdl
             q, qd = fp.q.copy(), fp.qd.copy()
             if self._plant_sensor:
-                wrench_sensor = self.sensor.condition(fp.sensor_wrench())
+                wrench_sensor = self.sensor.condition(fp.sensor_wrench())  # type: ignore[attr-defined]
             else:
                 wrench_sensor = self.sensor.measure(q, qd)
             tau_l, _ = saturate(self.leader_controller.compute(t, ql, qdl), self.leader_limits)

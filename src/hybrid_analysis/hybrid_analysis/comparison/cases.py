@@ -15,6 +15,7 @@ from collections.abc import Callable
 from typing import Any
 
 from arm_sim.model import ArmModel
+from arm_sim.robot_config import RobotConfig
 from hybrid_bringup.scenario import Scenario, load_scenario, scenario_from_dict
 
 from hybrid_analysis.stability.wall import DEFAULT_DAMPING, DEFAULT_STIFFNESS
@@ -164,5 +165,7 @@ def case_scenario(case: Case, controller: str, duration: float | None) -> Scenar
 def scaled_model(scenario: Scenario, scale: float) -> ArmModel:
     """The scenario's arm with every link mass multiplied by ``scale`` (a controller's wrong model)."""
     robot = scenario.robot
+    if not isinstance(robot, RobotConfig):
+        raise ValueError(f'{scenario.name}: mass scaling needs the DH arm (robot.links), not a URDF arm')
     links = tuple(dataclasses.replace(link, mass=link.mass * scale) for link in robot.links)
     return ArmModel(dataclasses.replace(robot, links=links))
