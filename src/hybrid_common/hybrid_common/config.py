@@ -86,9 +86,7 @@ def as_int(value: Any, key: str, minimum: int | None = None) -> int:
     return value
 
 
-def as_vector(
-    value: Any, key: str, length: int | None, positive: bool = False, allow_zero: bool = False
-) -> np.ndarray:
+def as_vector(value: Any, key: str, length: int | None, positive: bool = False, allow_zero: bool = False) -> np.ndarray:
     """A list of ``length`` finite numbers (optionally all positive), returned read-only.
 
     ``length`` None: any non-empty list (the caller checks the length against something known later)."""
