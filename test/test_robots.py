@@ -311,3 +311,21 @@ def test_hybrid_controller_refuses_a_rest_posture_of_the_wrong_length(panda: Arm
     bad = dataclasses.replace(control, nullspace=NullspaceGains(25.0, 10.0, np.zeros(6)))
     with pytest.raises(ConfigError, match=r'^follower\.nullspace\.rest_posture: expected 7'):
         HybridController(panda, bad)
+
+
+@pytest.mark.parametrize('name', ['robots/ur5_table_circle', 'robots/panda_table_circle'])
+def test_robot_scenarios_converge_on_the_mujoco_plant(name: str) -> None:
+    """The same targets on MuJoCo's own dynamics and contact (default solref/solimp, K_eq ~1e5 N/m)."""
+    from arm_sim.plant import PlantConfig
+
+    scenario = dataclasses.replace(load_scenario(name), plant=PlantConfig(engine='mujoco', mujoco={})).with_duration(
+        8.0
+    )
+    sim = HeadlessSimulation(scenario)
+    m = compute_metrics(sim.run(), scenario, mode='headless', wall_time_s=1.0)
+    assert m['finite'] and m['saturated_steps'] == 0
+    assert m['max_position_error_after_5s_m'] < 5e-4, m
+    assert m['final_force_N'] == pytest.approx(15.0, abs=0.15), m
+    assert m['force_error_rms_N'] < 0.2, m
+    equivalent = sim.follower_plant.contact_equivalent()
+    assert equivalent is not None and equivalent.stiffness > 0  # in contact at the end, K_eq reported
