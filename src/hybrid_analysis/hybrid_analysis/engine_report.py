@@ -145,6 +145,25 @@ def markdown(rows: list[dict[str, Any]]) -> str:
             f'| {_fmt(r["peak_force_N"], ".1f")} | {_fmt(r["final_force_N"], ".2f")} '
             f'| {_fmt(r["final_desired_force_N"], ".1f")} | {_fmt(r["K_eq"], ".4g")} | {_fmt(r["B_eq"], ".4g")} |'
         )
+    lines += [
+        '',
+        '## What reproduces and what differs',
+        '',
+        '* Free-space dynamics reproduce to round-off: MuJoCo and pinocchio agree on M, C q̇ + g and the forward',
+        '  dynamics of the exported thesis arm to ~1e-15 relative (`test/test_mujoco_model.py`), so the position',
+        '  scenarios without contact (`circle_zero_force`, `position_wall_closer`) give the same errors on all plants.',
+        "* With MuJoCo's default contact the force scenarios do not reproduce: the follower bounces off the wall",
+        '  (hundreds of newtons at impact, no force at the end). Its soft constraint passes most (impedance',
+        '  d = 0.9-0.95) of the applied push straight into the contact force and is ~100x stiffer than the',
+        "  repulsive field (K_eq above); the thesis's gains hold k_loc < ~5000 N/m only (docs/stability.md).",
+        '* With the contact matched (K_eq = k_loc of the field at F_d(0), low impedance d = 0.02, light damping),',
+        '  every force scenario reproduces: the final force equals F_d and the force and position errors are',
+        "  those of the builtin plant. The impact peak is lower because MuJoCo's wall acts only from the plane,",
+        '  whereas the repulsive field already pushes 5 cm before it: the equilibrium also sits on the plane',
+        '  (penetration F/K_eq) instead of ~37 mm in front of it.',
+        '* `position_wall_farther` (pure position control into the wall) depends on the wall model by',
+        '  construction: the final force is the wall stiffness times the commanded penetration.',
+    ]
     return '\n'.join(lines) + '\n'
 
 
