@@ -67,13 +67,54 @@ def test_reader_profiles():
         )
 
 
+def test_plant_engine_selects_the_sensor_input():
+    """MuJoCo plant: the follower plant publishes its raw F/T reading; the wrist sensor reads it, not the state."""
+    from arm_sim.plant import ENGINES
+    from hybrid_bringup.recorder import graph_topics as recorded_topics
+
+    assert graph.PLANT_ENGINES == ENGINES  # the graph's engines are the plant's
+    builtin = graph_topics('leader', ['follower'])
+    mujoco = graph_topics('leader', ['a', 'b'], GraphOptions(plant_engine='mujoco'))
+    assert not any(name.endswith('ft_sensor_raw') for name in builtin)
+    assert builtin['/follower/joint_states'].readers == ('/follower/controller', '/follower/sensor', 'recorder')
+    for ns in ('a', 'b'):
+        raw = mujoco[f'/{ns}/ft_sensor_raw']
+        assert raw.publishers == (f'/{ns}/plant',) and raw.readers == (f'/{ns}/sensor', 'recorder')
+        assert raw.spec.type_name == 'geometry_msgs/msg/WrenchStamped' and raw.spec.loop
+        assert mujoco[f'/{ns}/joint_states'].readers == (f'/{ns}/controller', 'recorder')
+        assert mujoco[f'/{ns}/wrench'].readers == (f'/{ns}/controller', 'recorder')  # unchanged
+    assert '/leader/ft_sensor_raw' not in mujoco  # only followers have a wrist sensor
+    counts = expected_readers(mujoco)
+    assert counts['/a/ft_sensor_raw'] == 2 and counts['/a/joint_states'] == 2 and counts['/leader/joint_states'] == 4
+    assert len(mujoco['/clock'].readers) == 4  # every plant and the recorder, as on the builtin plant
+    assert graph.FT_SENSOR_RAW.reader_profile(graph.SENSOR, 'realtime').depth == 1  # newest only, as states
+    assert '/follower/ft_sensor_raw' in recorded_topics(['follower'], plant_engine='mujoco')
+    assert '/follower/ft_sensor_raw' not in recorded_topics(['follower'])
+    assert graph.Condition(plant_engine='mujoco').holds(GraphOptions(plant_engine='mujoco'))
+    assert not graph.Condition(plant_engine='mujoco').holds(GraphOptions())
+    with pytest.raises(ValueError, match='plant_engine'):
+        GraphOptions(plant_engine='ode')
+
+
+def test_clock_refuses_an_unknown_plant_engine(context):
+    from arm_sim.clock_node import LockstepClock
+    from hybrid_common.parameters import ParameterError
+    from rclpy.parameter import Parameter
+
+    with pytest.raises(ParameterError, match="'plant_engine'"):
+        LockstepClock(context=context, parameter_overrides=[Parameter('plant_engine', value='ode')])
+
+
 def _endpoints(node, name, publishers):
     return node.get_publishers_info_by_topic(name) if publishers else node.get_subscriptions_info_by_topic(name)
 
 
+@pytest.mark.parametrize('engine', ['builtin', 'mujoco'])
 @pytest.mark.parametrize('clock_mode', ['lockstep', 'realtime'])
-def test_the_nodes_build_the_specified_graph(context, tmp_path, clock_mode):
-    """Every topic has the specified number of writers and readers, with the specified type and QoS."""
+def test_the_nodes_build_the_specified_graph(context, tmp_path, clock_mode, engine):
+    """Every topic has the specified number of writers and readers, with the specified type and QoS.
+
+    ``mujoco``: the UR5 table scenario on the MuJoCo plant (its follower plant publishes ``ft_sensor_raw``)."""
     from arm_sim.clock_node import LockstepClock
     from arm_sim.plant_node import PlantNode
     from hybrid_bringup.recorder import BagRecorder, optional_topics
@@ -82,9 +123,11 @@ def test_the_nodes_build_the_specified_graph(context, tmp_path, clock_mode):
     from hybrid_leader.leader_node import LeaderNode
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.parameter import Parameter
+    from test_graph_mujoco import write_mujoco_scenario
     from wall_sensor.sensor_node import WallSensorNode
 
-    scen, mode = Parameter('scenario_file', value='circle_step'), Parameter('clock_mode', value=clock_mode)
+    scenario_file = 'circle_step' if engine == 'builtin' else str(write_mujoco_scenario(tmp_path, 1.0))
+    scen, mode = Parameter('scenario_file', value=scenario_file), Parameter('clock_mode', value=clock_mode)
     nodes = [
         PlantNode(context=context, namespace='leader', parameter_overrides=[scen, mode]),
         PlantNode(context=context, namespace='follower', parameter_overrides=[scen, mode]),
@@ -95,18 +138,19 @@ def test_the_nodes_build_the_specified_graph(context, tmp_path, clock_mode):
             context=context,
             parameter_overrides=[
                 Parameter('recorder', value=True),
+                Parameter('plant_engine', value=engine),
                 Parameter('start_only', value=clock_mode == 'realtime'),
             ],
         ),
         BagRecorder(
             tmp_path / 'bag',
-            recorded_topics(['follower'], clock_mode=clock_mode),
-            optional_topics(['follower'], clock_mode=clock_mode),
+            recorded_topics(['follower'], clock_mode=clock_mode, plant_engine=engine),
+            optional_topics(['follower'], clock_mode=clock_mode, plant_engine=engine),
             context=context,
         ),
     ]
     probe = nodes[0]
-    topics = graph_topics('leader', ['follower'], GraphOptions(clock_mode=clock_mode))
+    topics = graph_topics('leader', ['follower'], GraphOptions(clock_mode=clock_mode, plant_engine=engine))
     executor = SingleThreadedExecutor(context=context)
     for node in nodes:
         executor.add_node(node)

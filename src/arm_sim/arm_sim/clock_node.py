@@ -11,6 +11,9 @@ Parameters (read-only, validated at start-up; unknown ones or a wrong type are r
     ``leader_acceleration`` (string)     the follower controllers' q̈_l source, 'measured' (default) or
                                          'estimated' (whether they read ``/<leader>/joint_state_full``)
     ``recorder`` (bool)                  a recorder is part of the graph (default false): wait for it too
+    ``plant_engine`` (string)            the plants' engine, 'builtin' (default) or 'mujoco' (the MuJoCo
+                                         follower plants publish ``ft_sensor_raw``, which the wrist sensors
+                                         read instead of ``joint_states``): which readers to wait for
     ``startup_timeout_s`` (double)       fail if the graph is not ready within this wall time (0 = never)
     ``step_timeout_s`` (double)          fail if one step does not complete within this wall time (0 = never)
     ``start_only`` (bool)                realtime runs: publish t_0 once the graph is ready (the common
@@ -19,9 +22,10 @@ Parameters (read-only, validated at start-up; unknown ones or a wrong type are r
 Protocol (see also :mod:`arm_sim.plant_node`)
     Start-up: a wall-clock timer polls, without blind sleeps, until ``/clock`` has as many matched
     subscriptions as the graph specification (:mod:`hybrid_common.graph`) lists readers (every
-    plant, and the recorder), every topic of the loop's data path (states, accelerations, wrenches,
-    commands) has as many subscriptions as it lists readers (as this node's graph view counts them:
-    a realtime reader reads only the newest sample and would miss earlier ones), every
+    plant, and the recorder), every topic of the loop's data path (states, accelerations, raw F/T
+    readings of a MuJoCo plant, wrenches, commands) has as many subscriptions as it lists readers
+    (as this node's graph view counts them: a realtime reader reads only the newest sample and
+    would miss earlier ones), every
     ``<plant>/joint_states`` has a publisher (the plant is up) and every ``<plant>/joint_command``
     subscription of this node is matched to a publisher (the plant's controller is up). Then it
     publishes ``/clock`` = t_0.
@@ -46,6 +50,7 @@ from hybrid_common.graph import (
     COORDINATOR,
     JOINT_COMMAND,
     JOINT_STATES,
+    PLANT_ENGINES,
     GraphOptions,
     expected_readers,
     graph_topics,
@@ -114,6 +119,9 @@ class LockstepClock(Node):
             "The follower controllers' leader acceleration source: 'measured' or 'estimated'",
         )
         recorder = declare(self, 'recorder', False, 'A recorder is part of the graph: wait for its subscriptions too')
+        engine = declare(
+            self, 'plant_engine', 'builtin', "The plants' engine, 'builtin' or 'mujoco' (which readers to wait for)"
+        )
         self.startup_timeout = declare(self, 'startup_timeout_s', 60.0, 'Fail if the graph is not ready in this time')
         self.step_timeout = declare(self, 'step_timeout_s', 10.0, 'Fail if one step takes longer than this (wall)')
         self.start_only = declare(
@@ -140,9 +148,11 @@ class LockstepClock(Node):
             'leader_acceleration',
             f'expected one of {list(ACCELERATION_SOURCES)}, got {acceleration!r}',
         )
+        require(engine in PLANT_ENGINES, 'plant_engine', f'expected one of {list(PLANT_ENGINES)}, got {engine!r}')
         require(self.startup_timeout >= 0, 'startup_timeout_s', f'expected >= 0, got {self.startup_timeout}')
         require(self.step_timeout >= 0, 'step_timeout_s', f'expected >= 0, got {self.step_timeout}')
-        return leader, GraphOptions('realtime' if self.start_only else 'lockstep', acceleration, recorder)
+        mode = 'realtime' if self.start_only else 'lockstep'
+        return leader, GraphOptions(mode, acceleration, recorder, engine)
 
     def missing(self) -> list[str]:
         """Start-up conditions not yet met (empty when the graph is ready)."""

@@ -24,6 +24,12 @@ Topics (relative, i.e. in the node's namespace; specified in :mod:`hybrid_common
                              ``effort`` = the torque being applied at that instant (the command of the
                              previous step; at t_0 the initial gravity/Coriolis hold torque),
                              ``header.stamp`` = the simulated time of the state
+    pub ``ft_sensor_raw``    follower on the MuJoCo plant (``plant.engine: mujoco``) only:
+                             geometry_msgs/WrenchStamped, the plant's own F/T sensor reading
+                             (``MujocoPlant.sensor_wrench``: the wrench on the sensor, sensor frame,
+                             unconditioned), ``header.frame_id`` = the scenario's ``sensor.frame_id``,
+                             ``header.stamp`` = the state's; published with every state (lockstep and
+                             realtime). The wall sensor node conditions it into ``wrench``.
     pub ``joint_state_full`` trajectory_msgs/JointTrajectory: the same state plus the measured joint
                              acceleration, for consumers that need q̈ (the follower controller reads
                              the leader's): ``header.stamp`` = state time, ``joint_names``, exactly one
@@ -75,25 +81,33 @@ Realtime (``clock_mode: realtime``)
 
 Configuration: :func:`arm_sim.world.load_world` (robot, wall, plant, clock, initial states); this
 package depends on no controller package.
+
+Length: over 400 lines, most of it this documentation of the node's topics and of both clock modes.
 """
 
 from __future__ import annotations
 
 import math
 import time
+from collections.abc import Mapping
+from typing import Any
 
 import numpy as np
 from builtin_interfaces.msg import Duration
-from hybrid_common.conversions import JointStateWriter, float_array, joint_state_vectors
+from geometry_msgs.msg import WrenchStamped
+from hybrid_common.config import ConfigError, as_mapping
+from hybrid_common.conversions import JointStateWriter, float_array, joint_state_vectors, set_wrench
 from hybrid_common.graph import (
     ARM_KINDS,
     CLOCK,
     CLOCK_MODES,
+    FT_SENSOR_RAW,
     JOINT_COMMAND,
     JOINT_STATE_FULL,
     JOINT_STATES,
     PLANT,
     PLANT_LOOP_TIMING,
+    GraphOptions,
 )
 from hybrid_common.inputs import CountsDrops, DropCounter
 from hybrid_common.loop_timing import PLANT_FIELDS
@@ -101,7 +115,7 @@ from hybrid_common.loop_timing_publisher import FlushesLoopTiming, LoopTimingPub
 from hybrid_common.node_runner import run_node
 from hybrid_common.parameters import declare, reject_unknown_parameters, require
 from hybrid_common.stamps import step_index, step_stamp
-from hybrid_common.validation import MessageError
+from hybrid_common.validation import SENSOR_FRAME_ID, MessageError
 from rclpy.node import Node
 from rclpy.timer import Timer
 from rosgraph_msgs.msg import Clock
@@ -120,6 +134,8 @@ class PlantNode(CountsDrops, FlushesLoopTiming, Node):
 
     def __init__(self, scenario: WorldSpec | None = None, node_name: str = 'plant', **kwargs) -> None:
         """``scenario``: an already-loaded scenario (tests, embedding); otherwise from ``scenario_file``.
+        The F/T frame of ``ft_sensor_raw`` is then ``scenario.sensor.frame_id`` if it has one (a full
+        scenario), else :data:`~hybrid_common.validation.SENSOR_FRAME_ID`.
 
         ``kwargs`` go to :class:`rclpy.node.Node` (``context``, ``namespace``, ``parameter_overrides``).
         """
@@ -127,7 +143,10 @@ class PlantNode(CountsDrops, FlushesLoopTiming, Node):
         scenario_file, arm, prefix, clock_mode = self._declare_parameters()
         if scenario is None:
             require(bool(scenario_file), 'scenario_file', 'required (a scenario name or a file path)')
-            scenario = load_world(scenario_file)[0]
+            scenario, source = load_world(scenario_file)
+            self.sensor_frame = sensor_frame_id(source)
+        else:
+            self.sensor_frame = getattr(getattr(scenario, 'sensor', None), 'frame_id', SENSOR_FRAME_ID)
         self.arm = arm
         self.clock_mode = clock_mode
         self.period = scenario.control_period
@@ -193,6 +212,9 @@ class PlantNode(CountsDrops, FlushesLoopTiming, Node):
             self.plant = make_plant(model, init.leader_q, init.leader_qd, None, scenario.plant)
         else:
             self.plant = make_plant(model, init.follower_q, None, scenario.wall, scenario.plant)
+        # The MuJoCo follower plant reads its own F/T sensor; the builtin one leaves it to the wall sensor node.
+        options = GraphOptions(self.clock_mode, plant_engine=scenario.plant.engine)
+        self.publishes_sensor = self.arm in FT_SENSOR_RAW.arms and FT_SENSOR_RAW.when.holds(options)
         self.finished = False
         self.k = 0  # the step whose state the plant holds
         self._drops = DropCounter(self.get_logger())
@@ -218,6 +240,13 @@ class PlantNode(CountsDrops, FlushesLoopTiming, Node):
         self._state_pub = self.create_publisher(JOINT_STATES.msg_type, JOINT_STATES.name, JOINT_STATES.profile)
         self._full_pub = self.create_publisher(
             JOINT_STATE_FULL.msg_type, JOINT_STATE_FULL.name, JOINT_STATE_FULL.profile
+        )
+        self._sensor_msg = WrenchStamped()
+        self._sensor_msg.header.frame_id = self.sensor_frame
+        self._sensor_pub = (
+            self.create_publisher(FT_SENSOR_RAW.msg_type, FT_SENSOR_RAW.name, FT_SENSOR_RAW.profile)
+            if self.publishes_sensor
+            else None
         )
         self._command_sub = self.create_subscription(
             JOINT_COMMAND.msg_type,
@@ -337,13 +366,18 @@ class PlantNode(CountsDrops, FlushesLoopTiming, Node):
 
     # --- output ---------------------------------------------------------------------------------
     def _publish_state(self) -> None:
-        # joint_states first: it starts the sensor -> controller chain, and the state -> command
-        # latency (realtime) is counted from here.
+        # joint_states first: it starts the sensor -> controller chain (on the MuJoCo plant the raw
+        # F/T reading right after it does), and the state -> command latency (realtime) is counted from here.
         p = self.plant
         stamp = step_stamp(self.k, self.period)
         self._state_pub.publish(self._state_msg.fill(stamp, p.q, p.qd, p.tau))
         self._published_k = self.k
         self._published_at = time.monotonic()
+        if self._sensor_pub is not None:
+            raw = self._sensor_msg  # reused (rclpy serializes on publish)
+            raw.header.stamp = stamp
+            set_wrench(raw.wrench, p.sensor_wrench())  # type: ignore[attr-defined]  # the MuJoCo plant's
+            self._sensor_pub.publish(raw)
         full, point = self._full_msg, self._full_msg.points[0]
         full.header.stamp = stamp
         point.positions = float_array(p.q)
@@ -367,6 +401,18 @@ class PlantNode(CountsDrops, FlushesLoopTiming, Node):
             )
         p.step(joint_hold_torque(self.model, self._hold_data, p.q, p.qd, self._hold_reference), self.period)
         self.held_periods += 1
+
+
+def sensor_frame_id(source: Mapping[str, Any]) -> str:
+    """The scenario's ``sensor.frame_id`` (default :data:`~hybrid_common.validation.SENSOR_FRAME_ID`).
+
+    The rest of the ``sensor`` section is the wall sensor's (``wall_sensor.sensor.SensorConfig``, which
+    this package does not import); the frame is checked the same way here."""
+    sensor = as_mapping(source.get('sensor', {}), 'sensor')
+    frame = sensor.get('frame_id', SENSOR_FRAME_ID)
+    if not isinstance(frame, str) or not frame:
+        raise ConfigError(f'sensor.frame_id: expected a non-empty string, got {frame!r}')
+    return frame
 
 
 def main(args: list[str] | None = None) -> int:

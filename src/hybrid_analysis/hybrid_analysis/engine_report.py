@@ -36,6 +36,7 @@ from hybrid_bringup.headless import HeadlessSimulation
 from hybrid_bringup.scenario import THESIS_SCENARIOS, Scenario, load_scenario
 
 from hybrid_analysis.analysis import compute_metrics
+from hybrid_analysis.stability.model import force_axis_discrete_matrix, spectral_radius
 
 MATCHED_IMPEDANCE = 0.02
 """solimp d0 = d_width of the matched contact (constant, so K_eq does not depend on depth). MuJoCo's soft
@@ -88,6 +89,29 @@ def variant(scenario: Scenario, name: str) -> Scenario:
     )
 
 
+def force_axis_spectral_radius(scenario: Scenario, stiffness: float, damping: float) -> float | None:
+    """Spectral radius of the sampled force loop (the stability tool, docs/stability.md) on a spring-damper
+    contact (K_eq, B_eq), with the scenario's K_fp, K_fd and W_nn at its tuning point; None without a force axis."""
+    from arm_sim.model import ArmModel
+    from hybrid_follower.controller_params import tuning_point
+
+    control = scenario.follower.control
+    axes = np.flatnonzero(control.effective_selection_force)
+    if len(axes) != 1 or axes[0] > 2:
+        return None
+    n = int(axes[0])
+    point = tuning_point(ArmModel(scenario.robot), scenario, np.asarray(scenario.leader.initial_guess, dtype=float), n)
+    matrix = force_axis_discrete_matrix(
+        point['w'],
+        float(control.gains.K_fp[n]),
+        float(control.gains.K_fd[n]),
+        stiffness,
+        damping,
+        scenario.control_period,
+    )
+    return spectral_radius(matrix)
+
+
 def run_variants(names: tuple[str, ...], duration: float | None) -> list[dict[str, Any]]:
     """Metrics (plus K_eq, B_eq) of every scenario on every variant."""
     rows = []
@@ -104,7 +128,11 @@ def run_variants(names: tuple[str, ...], duration: float | None) -> list[dict[st
                 metrics = compute_metrics(ts, scenario, mode='headless', wall_time_s=time.perf_counter() - t0)
             except ArithmeticError as exc:  # a diverged plant is a result here, not an error
                 metrics = {'scenario': name, 'diverged': str(exc)}
-            equivalent = getattr(sim.follower_plant, 'contact_equivalent', lambda: None)()
+            plant = sim.follower_plant
+            equivalent = getattr(plant, 'contact_equivalent', lambda: None)()
+            predicted = equivalent is None and hasattr(plant, 'predicted_contact_equivalent')
+            if predicted:  # out of contact at the end: MuJoCo's contact law at depth (the stiffest K_eq)
+                equivalent = plant.predicted_contact_equivalent()  # type: ignore[attr-defined]
             rows.append(
                 {
                     'scenario': name,
@@ -112,6 +140,10 @@ def run_variants(names: tuple[str, ...], duration: float | None) -> list[dict[st
                     **metrics,
                     'K_eq': None if equivalent is None else equivalent.stiffness,
                     'B_eq': None if equivalent is None else equivalent.damping,
+                    'spectral_radius': None
+                    if equivalent is None
+                    else force_axis_spectral_radius(base, equivalent.stiffness, equivalent.damping),
+                    'K_eq_predicted': predicted,
                     'k_loc_builtin': repulsive_local_stiffness(base) if base.wall.model == 'repulsive' else None,
                 }
             )
@@ -129,21 +161,27 @@ def markdown(rows: list[dict[str, Any]]) -> str:
         '',
         '`python -m hybrid_analysis.engine_report` (headless; the module docstring says what each variant is).',
         'Figures of merit as in `report/index.md`; K_eq, B_eq: MuJoCo contact at the end of the run; k_loc: the',
-        "repulsive field's local stiffness at F_d(0), what the thesis's gains were made for.",
+        "repulsive field's local stiffness at F_d(0), what the thesis's gains were made for. ρ: spectral radius of",
+        'the sampled force loop on a spring-damper wall (K_eq, B_eq) from the stability tool (< 1: stable), where',
+        "the run ended in contact (*: out of contact at the end, K_eq and B_eq predicted from MuJoCo's contact law",
+        'at depth).',
         '',
         '| scenario | plant | RMS pos. error [mm] | force RMS error [N] | peak F [N] | final F [N] | F_d end [N] '
-        '| K_eq [N/m] | B_eq [N s/m] |',
-        '|---|---|---|---|---|---|---|---|---|',
+        '| K_eq [N/m] | B_eq [N s/m] | ρ (stability tool) |',
+        '|---|---|---|---|---|---|---|---|---|---|',
     ]
     for r in rows:
         if 'diverged' in r:
-            lines.append(f'| {r["scenario"]} | {r["variant"]} | diverged: {r["diverged"]} | | | | | | |')
+            lines.append(f'| {r["scenario"]} | {r["variant"]} | diverged: {r["diverged"]} | | | | | | | |')
             continue
         pos = None if r['rms_position_error_m'] is None else 1e3 * r['rms_position_error_m']
         lines.append(
             f'| {r["scenario"]} | {r["variant"]} | {_fmt(pos, ".3f")} | {_fmt(r["force_error_rms_N"], ".3f")} '
             f'| {_fmt(r["peak_force_N"], ".1f")} | {_fmt(r["final_force_N"], ".2f")} '
-            f'| {_fmt(r["final_desired_force_N"], ".1f")} | {_fmt(r["K_eq"], ".4g")} | {_fmt(r["B_eq"], ".4g")} |'
+            f'| {_fmt(r["final_desired_force_N"], ".1f")} '
+            f'| {_fmt(r["K_eq"], ".4g")}{"*" if r["K_eq_predicted"] else ""} '
+            f'| {_fmt(r["B_eq"], ".4g")} '
+            f'| {_fmt(r["spectral_radius"], ".3f")} |'
         )
     lines += [
         '',
@@ -155,7 +193,8 @@ def markdown(rows: list[dict[str, Any]]) -> str:
         "* With MuJoCo's default contact the force scenarios do not reproduce: the follower bounces off the wall",
         '  (hundreds of newtons at impact, no force at the end). Its soft constraint passes most (impedance',
         '  d = 0.9-0.95) of the applied push straight into the contact force and is ~100x stiffer than the',
-        "  repulsive field (K_eq above); the thesis's gains hold k_loc < ~5000 N/m only (docs/stability.md).",
+        "  repulsive field (K_eq above); the thesis's gains hold k_loc < ~5000 N/m only (docs/stability.md), and",
+        '  the stability tool on the (K_eq, B_eq) MuJoCo reports gives ρ > 1 where it is in contact.',
         '* With the contact matched (K_eq = k_loc of the field at F_d(0), low impedance d = 0.02, light damping),',
         '  every force scenario reproduces: the final force equals F_d and the force and position errors are',
         "  those of the builtin plant. The impact peak is lower because MuJoCo's wall acts only from the plane,",

@@ -82,7 +82,7 @@ def graph_processes(
     logs.mkdir(parents=True, exist_ok=True)
     sf = str(scenario_file)
     rt_steps = scenario.steps if mode == 'realtime' else 0
-    procs = [_recorder_process(out_dir, logs, mode, followers, info)]
+    procs = [_recorder_process(out_dir, logs, mode, scenario.plant.engine, followers, info)]
     procs += _leader_processes(sf, logs, mode, rt_steps)
     for ns in followers:
         procs += _follower_processes(sf, logs, mode, rt_steps, ns)
@@ -90,8 +90,10 @@ def graph_processes(
     return procs
 
 
-def _recorder_process(out_dir: Path, logs: Path, mode: str, followers: list[str], info: dict[str, Any]) -> NodeProcess:
-    """The recorder, writing ``out_dir/bag``."""
+def _recorder_process(
+    out_dir: Path, logs: Path, mode: str, engine: str, followers: list[str], info: dict[str, Any]
+) -> NodeProcess:
+    """The recorder, writing ``out_dir/bag`` (the topics of the clock ``mode`` and the plant ``engine``)."""
     return NodeProcess(
         'recorder',
         [
@@ -103,6 +105,8 @@ def _recorder_process(out_dir: Path, logs: Path, mode: str, followers: list[str]
             *followers,
             '--clock-mode',
             mode,
+            '--plant-engine',
+            engine,
             '--info',
             json.dumps(info),
         ],
@@ -167,8 +171,8 @@ def _follower_processes(sf: str, logs: Path, mode: str, rt_steps: int, ns: str) 
 def _clock_process(scenario: Scenario, logs: Path, mode: str, plants: list[str]) -> NodeProcess:
     """The lockstep coordinator.
 
-    It waits for every reader the graph specification lists (the recorder included); in realtime it
-    only sends the common start signal t_0 once everything is matched.
+    It waits for every reader the graph specification lists for the scenario's plant engine (the
+    recorder included); in realtime it only sends the common start signal t_0 once everything is matched.
     """
     return NodeProcess(
         'lockstep_clock',
@@ -181,6 +185,7 @@ def _clock_process(scenario: Scenario, logs: Path, mode: str, plants: list[str])
                 'plants': plants,
                 'leader': 'leader',
                 'recorder': True,
+                'plant_engine': scenario.plant.engine,
                 'start_only': mode == 'realtime',
             },
         ),

@@ -1,7 +1,9 @@
 """Recorder node: every topic of the graph, raw CDR bytes, into a rosbag2 bag (MCAP) via ``rosbags``.
 
 The topics, their types and QoS are those the graph specification (:mod:`hybrid_common.graph`)
-lists the recorder as a reader of; it reads each with the deep writer history (it may lag the loop).
+lists the recorder as a reader of, for the graph's clock mode and plant engine (``mujoco``: the
+follower plants' raw F/T readings ``ft_sensor_raw`` too); it reads each with the deep writer history
+(it may lag the loop).
 
 Replaces ``ros2 bag record`` (not available from PyPI). It subscribes with ``raw=True`` so
 messages are stored exactly as they crossed the middleware, stamped with the receive time of the
@@ -32,7 +34,7 @@ from collections.abc import Collection
 from pathlib import Path
 from typing import Any
 
-from hybrid_common.graph import CLOCK, CLOCK_MODES, RECORDER, GraphOptions
+from hybrid_common.graph import CLOCK, CLOCK_MODES, PLANT_ENGINES, RECORDER, GraphOptions
 from hybrid_common.graph import graph_topics as specified_topics
 from hybrid_common.node_runner import init_rclpy, make_executor, release
 from rclpy.node import Node
@@ -47,19 +49,21 @@ EXIT_WRITE_ERROR = 2
 
 
 def graph_topics(
-    followers: list[str], leader: str = 'leader', clock_mode: str = 'lockstep'
+    followers: list[str], leader: str = 'leader', clock_mode: str = 'lockstep', plant_engine: str = 'builtin'
 ) -> dict[str, tuple[str, QoSProfile]]:
     """Topic -> (ROS type, QoS with which the recorder reads it) of every topic the graph specification
     (:mod:`hybrid_common.graph`) lists the recorder as a reader of, ``/clock`` included."""
-    topics = specified_topics(leader, followers, GraphOptions(clock_mode=clock_mode))
+    topics = specified_topics(leader, followers, GraphOptions(clock_mode=clock_mode, plant_engine=plant_engine))
     return {
         name: (t.spec.type_name, t.spec.reader_profile(RECORDER)) for name, t in topics.items() if RECORDER in t.readers
     }
 
 
-def optional_topics(followers: list[str], leader: str = 'leader', clock_mode: str = 'lockstep') -> set[str]:
+def optional_topics(
+    followers: list[str], leader: str = 'leader', clock_mode: str = 'lockstep', plant_engine: str = 'builtin'
+) -> set[str]:
     """The recorded topics whose writer the recorder does not wait for (operator input, loop timing)."""
-    topics = specified_topics(leader, followers, GraphOptions(clock_mode=clock_mode))
+    topics = specified_topics(leader, followers, GraphOptions(clock_mode=clock_mode, plant_engine=plant_engine))
     return {name for name, t in topics.items() if RECORDER in t.readers and t.spec.reader(RECORDER).optional}
 
 
@@ -165,7 +169,8 @@ class BagRecorder(Node):
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``python -m hybrid_bringup.recorder BAG_DIR --followers follower [--clock-mode MODE] [--info JSON]``."""
+    """``python -m hybrid_bringup.recorder BAG_DIR --followers follower [--clock-mode MODE] [--plant-engine ENGINE]
+    [--info JSON]``."""
     import argparse
 
     import rclpy
@@ -182,10 +187,16 @@ def main(argv: list[str] | None = None) -> int:
         default='lockstep',
         help="the graph's clock mode (realtime: the nodes' loop timing is recorded too)",
     )
+    p.add_argument(
+        '--plant-engine',
+        choices=PLANT_ENGINES,
+        default='builtin',
+        help="the plants' engine (mujoco: the follower plants' raw F/T readings are recorded too)",
+    )
     args, ros_args = p.parse_known_args(argv)
     stop = init_rclpy(ros_args)
-    topics = graph_topics(args.followers, args.leader, args.clock_mode)
-    node = BagRecorder(args.bag, topics, optional_topics(args.followers, args.leader, args.clock_mode))
+    graph = (args.followers, args.leader, args.clock_mode, args.plant_engine)
+    node = BagRecorder(args.bag, graph_topics(*graph), optional_topics(*graph))
     info = json.loads(args.info)
     info['software_version'] = SOFTWARE_VERSION
     (args.bag.parent / 'run_info.json').write_text(json.dumps(info, indent=2) + '\n')

@@ -15,14 +15,19 @@ once per graph. A reader reads every arm's instance of a relative topic, or only
 role's node on every arm of those kinds: "every follower controller reads ``/leader/joint_states``"
 is written ``Reader(CONTROLLER, of_arm=LEADER, on_arms=(FOLLOWER,))`` on ``joint_states``.
 
-Conditions. Some topics and readers exist only in one clock mode (``*_loop_timing``: realtime) or
+Conditions. Some topics and readers exist only in one clock mode (``*_loop_timing``: realtime),
 with one leader-acceleration source (the follower controllers read ``/leader/joint_state_full``
-only when the leader's q̈ is measured): :class:`Condition`, evaluated against :class:`GraphOptions`.
+only when the leader's q̈ is measured) or with one plant engine (the wrist sensor reads the follower's
+``joint_states`` and computes the wrench from the builtin wall; on the MuJoCo plant it reads the
+plant's own F/T reading ``ft_sensor_raw`` instead): :class:`Condition`, evaluated against :class:`GraphOptions`.
 
 QoS. Each topic names its writer profile in :mod:`hybrid_common.qos`; :meth:`TopicSpec.reader_profile`
 gives the profile a reader uses: the topic's (or the reader's own, e.g. the plants' volatile
 ``/clock`` reader), depth 1 in realtime for the loop's nodes on the loop's data topics (act on the
 newest sample), and the deep history for the recorder (it may lag the loop).
+
+Length: over 400 lines, as the whole graph (every topic beside its writer and readers, and the
+concrete graph built from them) is kept in this one module on purpose.
 """
 
 from __future__ import annotations
@@ -48,6 +53,8 @@ CLOCK_MODES: tuple[str, ...] = ('lockstep', 'realtime')
 """``lockstep``: /clock advances when every command of a step has arrived; ``realtime``: wall-clock timers."""
 ACCELERATION_SOURCES: tuple[str, ...] = ('measured', 'estimated')
 """Where the follower controllers take q̈_l from: the leader plant's ``joint_state_full`` or a finite difference."""
+PLANT_ENGINES: tuple[str, ...] = ('builtin', 'mujoco')
+"""The plants' simulator (``plant.engine``, as ``arm_sim.plant.ENGINES``): ``mujoco`` has its own F/T sensor."""
 
 PLANT, CONTROLLER, SENSOR = 'plant', 'controller', 'sensor'
 COORDINATOR, RECORDER, OPERATOR = 'coordinator', 'recorder', 'operator'
@@ -61,11 +68,13 @@ LOOP_ROLES: frozenset[str] = frozenset({PLANT, CONTROLLER, SENSOR})
 
 @dataclass(frozen=True)
 class GraphOptions:
-    """How a graph is run: the clock mode, the followers' q̈_l source, whether a recorder is part of it."""
+    """How a graph is run: the clock mode, the followers' q̈_l source, whether a recorder is part of it,
+    the plants' engine."""
 
     clock_mode: str = 'lockstep'
     leader_acceleration: str = 'measured'
     recorder: bool = True
+    plant_engine: str = 'builtin'
 
     def __post_init__(self) -> None:
         if self.clock_mode not in CLOCK_MODES:
@@ -74,24 +83,31 @@ class GraphOptions:
             raise ValueError(
                 f'leader_acceleration: expected one of {list(ACCELERATION_SOURCES)}, got {self.leader_acceleration!r}'
             )
+        if self.plant_engine not in PLANT_ENGINES:
+            raise ValueError(f'plant_engine: expected one of {list(PLANT_ENGINES)}, got {self.plant_engine!r}')
 
 
 @dataclass(frozen=True)
 class Condition:
-    """When a topic or reader exists: None = in any clock mode / with any q̈_l source."""
+    """When a topic or reader exists: None = in any clock mode / with any q̈_l source / on any plant engine."""
 
     clock_mode: str | None = None
     leader_acceleration: str | None = None
+    plant_engine: str | None = None
 
     def holds(self, options: GraphOptions) -> bool:
-        return (self.clock_mode is None or self.clock_mode == options.clock_mode) and (
-            self.leader_acceleration is None or self.leader_acceleration == options.leader_acceleration
+        return (
+            (self.clock_mode is None or self.clock_mode == options.clock_mode)
+            and (self.leader_acceleration is None or self.leader_acceleration == options.leader_acceleration)
+            and (self.plant_engine is None or self.plant_engine == options.plant_engine)
         )
 
 
 ALWAYS = Condition()
 REALTIME_ONLY = Condition(clock_mode='realtime')
 MEASURED_ACCELERATION_ONLY = Condition(leader_acceleration='measured')
+BUILTIN_PLANT_ONLY = Condition(plant_engine='builtin')
+MUJOCO_PLANT_ONLY = Condition(plant_engine='mujoco')
 
 
 @dataclass(frozen=True)
@@ -203,9 +219,10 @@ def _data(
     readers: tuple[Reader, ...],
     doc: str,
     arms: tuple[str, ...] = ARM_KINDS,
+    when: Condition = ALWAYS,
 ) -> TopicSpec:
     """A topic of the lockstep data path."""
-    return TopicSpec(name, msg_type, qos, publisher, readers, doc, arms=arms, loop=True)
+    return TopicSpec(name, msg_type, qos, publisher, readers, doc, arms=arms, when=when, loop=True)
 
 
 def _status(name: str, msg_type: type, doc: str) -> TopicSpec:
@@ -234,7 +251,7 @@ JOINT_STATES = _data(
     (
         Reader(CONTROLLER),  # the arm's own controller
         Reader(CONTROLLER, of_arm=LEADER, on_arms=(FOLLOWER,)),  # every follower controller: q_l, q̇_l
-        Reader(SENSOR, of_arm=FOLLOWER),  # the follower's wrist sensor
+        Reader(SENSOR, of_arm=FOLLOWER, when=BUILTIN_PLANT_ONLY),  # the wrist sensor: the wrench of this state
         Reader(RECORDER),
     ),
     'q, q̇, effort = torque being applied; stamp = sim time t_k of the state',
@@ -257,6 +274,16 @@ JOINT_COMMAND = _data(
     CONTROLLER,
     (Reader(PLANT), Reader(COORDINATOR), Reader(RECORDER)),
     'effort = τ for the state stamped t_k; stamp t_k',
+)
+FT_SENSOR_RAW = _data(
+    'ft_sensor_raw',
+    WrenchStamped,
+    'SENSOR_QOS',
+    PLANT,
+    (Reader(SENSOR), Reader(RECORDER)),
+    "the MuJoCo plant's raw F/T reading: wrench on the sensor, sensor frame; stamp t_k of the state",
+    arms=(FOLLOWER,),
+    when=MUJOCO_PLANT_ONLY,
 )
 WRENCH = _data(
     'wrench',
@@ -309,6 +336,7 @@ TOPICS: tuple[TopicSpec, ...] = (
     JOINT_STATES,
     JOINT_STATE_FULL,
     JOINT_COMMAND,
+    FT_SENSOR_RAW,
     WRENCH,
     TARGET_WRENCH,
     FORCE,

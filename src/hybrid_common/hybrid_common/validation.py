@@ -228,6 +228,9 @@ class StepReference:
 
 # --- frames and wrenches -----------------------------------------------------------------------
 
+SENSOR_FRAME_ID = 'follower_ft_sensor'
+"""``header.frame_id`` of the follower's F/T readings (``wrench``, ``ft_sensor_raw``) without ``sensor.frame_id``."""
+
 
 def check_frame(frame_id: str, expected: str | Collection[str], what: str = 'wrench') -> str:
     """``frame_id`` must equal ``expected`` (or be one of them); reason ``frame``."""

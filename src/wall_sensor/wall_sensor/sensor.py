@@ -26,11 +26,12 @@ from arm_sim.model import ArmModel
 from arm_sim.robot_config import RobotDescription
 from arm_sim.world import load_world
 from hybrid_common.config import ConfigError, as_int, as_mapping, as_positive, as_vector, check_keys
+from hybrid_common.validation import SENSOR_FRAME_ID
 
 
 @dataclass(frozen=True)
 class SensorConfig:
-    frame_id: str = 'follower_ft_sensor'
+    frame_id: str = SENSOR_FRAME_ID
     noise_std: np.ndarray = field(default_factory=lambda: np.zeros(6))  # [N, N, N, N m, N m, N m]
     bias: np.ndarray = field(default_factory=lambda: np.zeros(6))
     cutoff_hz: float = 0.0  # 0: no filter
@@ -40,7 +41,7 @@ class SensorConfig:
     def from_dict(cls, data: object, key: str = 'sensor') -> SensorConfig:
         data = as_mapping(data, key)
         check_keys(data, key, set(), {'frame_id', 'noise_std', 'bias', 'cutoff_hz', 'seed'})
-        frame_id = data.get('frame_id', 'follower_ft_sensor')
+        frame_id = data.get('frame_id', SENSOR_FRAME_ID)
         if not isinstance(frame_id, str) or not frame_id:
             raise ConfigError(f'{key}.frame_id: expected a non-empty string, got {frame_id!r}')
         return cls(
@@ -98,12 +99,14 @@ class ForceTorqueSensor:
 
 @dataclass(frozen=True)
 class SensorSetup:
-    """What the sensor node reads from a scenario file: the arm, the wall, the period, the options."""
+    """What the sensor node reads from a scenario file: the arm, the wall, the period, the options, the plant
+    engine (``mujoco``: the plant reads the wrench itself)."""
 
     robot: RobotDescription
     wall: WallConfig
     control_period: float
     sensor: SensorConfig
+    plant_engine: str = 'builtin'
 
 
 def load_sensor_setup(name_or_path: str | Path) -> SensorSetup:
@@ -113,4 +116,4 @@ def load_sensor_setup(name_or_path: str | Path) -> SensorSetup:
         sensor = SensorConfig.from_dict(source.get('sensor', {}))
     except ConfigError as exc:
         raise ConfigError(f'{Path(str(name_or_path)).name}: {exc}') from None
-    return SensorSetup(world.robot, world.wall, world.control_period, sensor)
+    return SensorSetup(world.robot, world.wall, world.control_period, sensor, world.plant.engine)
