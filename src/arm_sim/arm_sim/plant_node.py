@@ -15,6 +15,12 @@ Parameters (read-only, validated at start-up; a bad value names the parameter an
     ``steps`` (int)             realtime only: exit 0 after this many periods (0, default: run until stopped)
     ``command_timeout_periods`` (int)  realtime only: with no new command for this many periods the
                                 plant applies its own hold (default 10; 0 = hold the last torque forever)
+    ``interface_profile``       'native' (default: the topics below) or 'ros2_control' (realtime only):
+                                joint_states / <ft_broadcaster>/wrench / <effort_controller>/commands as
+                                ros2_control's broadcasters and JointGroupEffortController use them
+                                (:mod:`arm_sim.ros2_control_io`)
+    ``effort_controller``       ros2_control: the effort controller's name (default 'effort_controller')
+    ``ft_broadcaster``          ros2_control: the F/T broadcaster's name (default 'force_torque_sensor_broadcaster')
     Unknown parameters are refused (the node names them and exits 1).
 
 Topics (relative, i.e. in the node's namespace; specified in :mod:`hybrid_common.graph`)
@@ -114,6 +120,7 @@ from hybrid_common.loop_timing import PLANT_FIELDS
 from hybrid_common.loop_timing_publisher import FlushesLoopTiming, LoopTimingPublisher
 from hybrid_common.node_runner import run_node
 from hybrid_common.parameters import declare, reject_unknown_parameters, require
+from hybrid_common.ros2_control import DEFAULT_EFFORT_CONTROLLER, DEFAULT_FT_BROADCASTER, INTERFACE_PROFILES
 from hybrid_common.stamps import step_index, step_stamp
 from hybrid_common.validation import SENSOR_FRAME_ID, MessageError
 from rclpy.node import Node
@@ -126,10 +133,11 @@ from arm_sim.hold import joint_hold_torque
 from arm_sim.model import ArmModel
 from arm_sim.plant import make_plant
 from arm_sim.robot_config import graph_joint_names
+from arm_sim.ros2_control_io import Ros2ControlPlantIO
 from arm_sim.world import WorldSpec, initial_states, load_world
 
 
-class PlantNode(CountsDrops, FlushesLoopTiming, Node):
+class PlantNode(CountsDrops, FlushesLoopTiming, Ros2ControlPlantIO, Node):
     """Integrates one arm; lockstep on ``/clock`` or free-running on a wall-clock timer."""
 
     def __init__(self, scenario: WorldSpec | None = None, node_name: str = 'plant', **kwargs) -> None:
@@ -196,6 +204,25 @@ class PlantNode(CountsDrops, FlushesLoopTiming, Node):
             f'expected one of {list(ARM_KINDS)}, got {arm!r} (set it, or run in namespace /leader or /follower)',
         )
         require(clock_mode in CLOCK_MODES, 'clock_mode', f'expected one of {list(CLOCK_MODES)}, got {clock_mode!r}')
+        self.interface_profile = declare(
+            self, 'interface_profile', 'native', "'native' (this project's topics) or 'ros2_control' (realtime only)"
+        )
+        self.effort_controller = declare(
+            self, 'effort_controller', DEFAULT_EFFORT_CONTROLLER, 'ros2_control: JointGroupEffortController name'
+        )
+        self.ft_broadcaster = declare(
+            self, 'ft_broadcaster', DEFAULT_FT_BROADCASTER, 'ros2_control: force_torque_sensor_broadcaster name'
+        )
+        require(
+            self.interface_profile in INTERFACE_PROFILES,
+            'interface_profile',
+            f'expected one of {list(INTERFACE_PROFILES)}, got {self.interface_profile!r}',
+        )
+        require(
+            self.interface_profile == 'native' or clock_mode == 'realtime',
+            'interface_profile',
+            "'ros2_control' needs clock_mode 'realtime' (ros2_control has no lockstep)",
+        )
         reject_unknown_parameters(self)
         return scenario_file, arm, prefix, clock_mode
 
@@ -232,7 +259,16 @@ class PlantNode(CountsDrops, FlushesLoopTiming, Node):
         self._timing_row: tuple[float, ...] | None = None  # (k, wake, period, lateness) awaiting its latency
 
     def _connect(self) -> None:
-        """Publishers and subscriptions, from the graph specification (:mod:`hybrid_common.graph`)."""
+        """Publishers and subscriptions, from the graph specification (:mod:`hybrid_common.graph`), or those of
+        the ros2_control profile (:mod:`arm_sim.ros2_control_io`)."""
+        if self.interface_profile == 'ros2_control':
+            self._connect_ros2_control(self.effort_controller, self.ft_broadcaster)
+            self._clock_sub = self.create_subscription(
+                CLOCK.msg_type, CLOCK.name, self._on_clock, CLOCK.reader_profile(PLANT, self.clock_mode)
+            )
+            self._timer: Timer | None = None
+            self._timing = LoopTimingPublisher(self, PLANT_FIELDS, PLANT_LOOP_TIMING)
+            return
         self._state_msg = JointStateWriter(self.joint_names)  # reused messages (rclpy serializes on publish)
         self._full_msg = JointTrajectory()
         self._full_msg.joint_names = self.joint_names
@@ -257,7 +293,7 @@ class PlantNode(CountsDrops, FlushesLoopTiming, Node):
         self._clock_sub = self.create_subscription(
             CLOCK.msg_type, CLOCK.name, self._on_clock, CLOCK.reader_profile(PLANT, self.clock_mode)
         )
-        self._timer: Timer | None = None
+        self._timer = None
         self._timing = (
             LoopTimingPublisher(self, PLANT_FIELDS, PLANT_LOOP_TIMING) if self.clock_mode == 'realtime' else None
         )
@@ -298,12 +334,7 @@ class PlantNode(CountsDrops, FlushesLoopTiming, Node):
                     f'joint_command for step {k} out of order (latest {self._latest_command_k}, now {self.k})',
                 )
                 return
-            if self._latest_command_k < k == self.k:
-                self._pending_offset = arrived - self._published_at
-            self._latest_command, self._latest_command_k = tau, k
-            if self._hold_reference is not None:
-                self._hold_reference = None
-                self.get_logger().info(f'command for step {k} arrived: own hold ended')
+            self._accept_realtime_command(tau, k, arrived)
             return
         if k != self.k or self._published_k != self.k:
             self._drops(
@@ -317,6 +348,15 @@ class PlantNode(CountsDrops, FlushesLoopTiming, Node):
         self._publish_if_due()
 
     # --- realtime -------------------------------------------------------------------------------
+    def _accept_realtime_command(self, tau: np.ndarray, k: int, arrived: float) -> None:
+        """A valid command for step ``k`` (<= the current step) that arrived at ``arrived`` (monotonic)."""
+        if self._latest_command_k < k == self.k:
+            self._pending_offset = arrived - self._published_at
+        self._latest_command, self._latest_command_k = tau, k
+        if self._hold_reference is not None:
+            self._hold_reference = None
+            self.get_logger().info(f'command for step {k} arrived: own hold ended')
+
     def _on_tick(self) -> None:
         wake_ns = time.monotonic_ns()
         offset = None
@@ -366,6 +406,9 @@ class PlantNode(CountsDrops, FlushesLoopTiming, Node):
 
     # --- output ---------------------------------------------------------------------------------
     def _publish_state(self) -> None:
+        if self.interface_profile == 'ros2_control':
+            self._publish_ros2_control_state()
+            return
         # joint_states first: it starts the sensor -> controller chain (on the MuJoCo plant the raw
         # F/T reading right after it does), and the state -> command latency (realtime) is counted from here.
         p = self.plant

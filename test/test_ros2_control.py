@@ -1,0 +1,113 @@
+"""The ros2_control interface profile: conversions, and the plant node speaking it (realtime)."""
+
+from __future__ import annotations
+
+import os
+
+os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+
+import time
+
+import numpy as np
+import pytest
+from hybrid_common.ros2_control import (
+    ROS2_CONTROL_QOS,
+    broadcast_vectors,
+    command_vector,
+    commands_topic,
+    wrench_topic,
+)
+from hybrid_common.validation import MessageError
+
+SPIN_DEADLINE_S = 30.0
+
+
+def test_broadcast_vectors_pick_the_wanted_joints_in_any_order() -> None:
+    names = ['finger', 'j3', 'j1', 'j2']
+    fields = {'position': [9.0, 3.0, 1.0, 2.0], 'velocity': [0.0, 30.0, 10.0, 20.0]}
+    out = broadcast_vectors(names, fields, ['j1', 'j2', 'j3'], 'joint_states')
+    np.testing.assert_array_equal(out['position'], [1.0, 2.0, 3.0])
+    np.testing.assert_array_equal(out['velocity'], [10.0, 20.0, 30.0])
+    with pytest.raises(MessageError, match='missing') as info:
+        broadcast_vectors(names, fields, ['j1', 'j4'], 'joint_states')
+    assert info.value.reason == 'names'
+    with pytest.raises(MessageError) as info:
+        broadcast_vectors(names, {'position': [1.0, 2.0]}, ['j1'], 'joint_states')
+    assert info.value.reason == 'length'
+    with pytest.raises(MessageError) as info:
+        broadcast_vectors(names, {'position': [0.0, 0.0, float('nan'), 0.0]}, ['j1'], 'joint_states')
+    assert info.value.reason == 'non_finite'
+    with pytest.raises(MessageError) as info:
+        command_vector([1.0, 2.0], 3)
+    assert info.value.reason == 'length'
+    assert wrench_topic('/ft/') == 'ft/wrench' and commands_topic('effort_controller') == 'effort_controller/commands'
+    with pytest.raises(ValueError, match='force torque broadcaster'):
+        wrench_topic('  ')
+
+
+def test_plant_node_speaks_the_ros2_control_profile(context) -> None:
+    """A Panda follower plant in ros2_control mode: broadcaster-style joint_states (finger joints included),
+    the F/T broadcaster's wrench, and Float64MultiArray efforts applied from their arrival."""
+    from arm_sim.plant_node import PlantNode
+    from geometry_msgs.msg import WrenchStamped
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.parameter import Parameter
+    from rosgraph_msgs.msg import Clock
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64MultiArray
+
+    params = [
+        Parameter('scenario_file', value='robots/panda_table_circle'),
+        Parameter('clock_mode', value='realtime'),
+        Parameter('interface_profile', value='ros2_control'),
+        Parameter('command_timeout_periods', value=0),
+    ]
+    plant = PlantNode(context=context, namespace='follower', parameter_overrides=params)
+    probe = rclpy_node(context)
+    states: list[JointState] = []
+    wrenches: list[WrenchStamped] = []
+    probe.create_subscription(JointState, '/follower/joint_states', states.append, 10)  # default QoS, as echo
+    probe.create_subscription(WrenchStamped, '/follower/force_torque_sensor_broadcaster/wrench', wrenches.append, 10)
+    commands = probe.create_publisher(Float64MultiArray, '/follower/effort_controller/commands', ROS2_CONTROL_QOS)
+    clock = probe.create_publisher(Clock, '/clock', 10)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(plant)
+    executor.add_node(probe)
+    try:
+        deadline = time.monotonic() + SPIN_DEADLINE_S
+        while (plant.count_subscribers('/follower/joint_states') < 1 or commands.get_subscription_count() < 1) and (
+            time.monotonic() < deadline
+        ):
+            executor.spin_once(timeout_sec=0.05)
+        clock.publish(Clock())  # the start signal
+        while len(states) < 5 and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.02)
+            if plant.count_subscribers('/clock') and plant._timer is None:
+                clock.publish(Clock())
+        assert len(states) >= 5 and wrenches, (len(states), len(wrenches))
+        names = list(states[-1].name)
+        assert names[:7] == [f'panda_joint{i}' for i in range(1, 8)]
+        assert set(names[7:]) == {'panda_finger_joint1', 'panda_finger_joint2'}  # extra joints a controller ignores
+        np.testing.assert_allclose(states[-1].position[:7], plant.plant.q, atol=1.0)
+        assert wrenches[-1].header.frame_id == plant.sensor_frame
+        hold = np.array(plant.plant.tau, dtype=float)
+        commands.publish(Float64MultiArray(data=[float(v) for v in hold + 0.5]))
+        start = time.monotonic()
+        while time.monotonic() - start < 0.3:
+            executor.spin_once(timeout_sec=0.02)
+        np.testing.assert_allclose(plant.plant.tau, hold + 0.5)  # the command is being held
+        commands.publish(Float64MultiArray(data=[1.0, 2.0]))  # wrong length: dropped and counted
+        start = time.monotonic()
+        while time.monotonic() - start < 0.2:
+            executor.spin_once(timeout_sec=0.02)
+        assert plant.dropped_by_reason['length'] == 1
+    finally:
+        executor.shutdown()
+        plant.destroy_node()
+        probe.destroy_node()
+
+
+def rclpy_node(context):
+    from rclpy.node import Node
+
+    return Node('ros2_control_probe', context=context)
