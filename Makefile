@@ -13,7 +13,7 @@ ARGS ?=
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 export MPLBACKEND ?= Agg
 
-.PHONY: venv run test lint report bench compare readme clean-venv
+.PHONY: venv run test lint report bench compare readme clean-venv browser
 
 venv: $(STAMP)
 
@@ -52,6 +52,12 @@ lint: $(STAMP)
 	echo '$$ ruff format --check src scripts test'; $(VENV)/bin/ruff format --check src scripts test || status=1; \
 	echo '$$ mypy (mypy.ini: the seven packages under src/)'; $(PY) -m mypy --config-file mypy.ini || status=1; \
 	exit $$status
+
+# Debian's Chromium for the browser-view screenshot test (test/test_viewer.py skips it without one); as root.
+browser:
+	@command -v chromium >/dev/null 2>&1 || { \
+	if [ "$$(id -u)" = 0 ]; then apt-get update -q && DEBIAN_FRONTEND=noninteractive apt-get install -y -q chromium; \
+	else echo 'chromium is missing (as root: apt-get install chromium): the screenshot test will be skipped'; fi; }
 
 clean-venv:
 	rm -rf $(VENV)

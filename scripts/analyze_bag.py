@@ -50,6 +50,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     metrics['dropped_by_reason'] = counters['dropped_by_reason']
     metrics['safety_steps'] = counters['safety_steps']
+    metrics['complete'] = len(ts) == scenario.steps  # every step of the scenario is in the bag
     out = args.out or args.bag.parent / 'analysis'
     write_run_outputs(ts, scenario, out, metrics, plots=not args.no_plots)
     print(json.dumps(metrics, indent=2))

@@ -32,8 +32,8 @@ import math
 import sys
 from pathlib import Path
 
-MACHINE_KEYS = frozenset({'wall_time_s', 'real_time_factor', 'total_wall_time_s', 'realtime', 'mode'})
-"""Metrics that describe the machine or how the run was made, not its result."""
+MACHINE_KEYS = frozenset({'wall_time_s', 'real_time_factor', 'total_wall_time_s', 'realtime', 'mode', 'complete'})
+"""Metrics that describe the machine or how the run was made (``complete``: not interrupted), not its result."""
 
 
 def scenario_folders(root: Path) -> dict[str, Path]:

@@ -5,7 +5,8 @@
   python scripts/run_all.py --all --mode headless
 
 Writes metrics.json, timeseries.csv, scenario.yaml and plots/ into runs/<scenario>-<timestamp>/
-(or --out DIR). Exit status 0 only when every requested run completed.
+(or --out DIR). Exit status 0 only when every requested run completed. Ctrl-C or SIGTERM during a graph
+run stops every node and still writes metrics.json for the part that ran, marked "complete": false.
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ os.environ.setdefault('MPLBACKEND', 'Agg')
 from arm_sim.ik import UnreachablePoseError
 from arm_sim.plant import PlantDivergedError
 from hybrid_analysis.pipeline import run_headless
-from hybrid_bringup.graph_runner import GraphRunError
+from hybrid_bringup.graph_runner import GraphRunError, GraphRunInterrupted
 from hybrid_bringup.scenario import load_scenario, scenario_names
 from hybrid_common.config import ConfigError
 
@@ -83,9 +84,23 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         "'chrt -f N' would; needs CAP_SYS_NICE, else the nodes warn and run normally (default 0: "
         'normal scheduling)',
     )
+    p.add_argument(
+        '--markers',
+        action='store_true',
+        help='graph modes: also run the markers node (/markers, visualization_msgs/MarkerArray in frame world: '
+        'arms, wall, force arrow, leader path) for RViz or Foxglove',
+    )
+    p.add_argument(
+        '--view',
+        action='store_true',
+        help='graph modes: also serve the live 3D browser view (meshcat, 127.0.0.1 only; the URL is printed) '
+        'and the markers; best watched with --mode realtime',
+    )
     args = p.parse_args(argv)
     if not 0 <= args.rt_priority <= 99:
         p.error(f'--rt-priority: expected 0..99, got {args.rt_priority}')
+    if (args.markers or args.view) and args.mode == 'headless':
+        p.error('--markers/--view: need a graph mode (lockstep or realtime); headless has no ROS graph to show')
     return args
 
 
@@ -125,6 +140,7 @@ def run_one(
     followers: int = 1,
     domain_id: int | None = None,
     rt_priority: int = 0,
+    live: str = '',
 ) -> dict:
     scenario = load_scenario(name)
     if duration is not None:
@@ -146,9 +162,27 @@ def run_one(
     initial_states(ArmModel(scenario.robot), scenario)  # an unreachable X(0) fails here, before any process starts
     if followers < 1:
         raise ConfigError(f'--followers: expected an integer >= 1, got {followers}')
-    return run_graph(
-        scenario, out_dir, mode=mode, plots=plots, followers=followers, domain_id=domain_id, rt_priority=rt_priority
-    )
+    if not live:
+        return run_graph(
+            scenario, out_dir, mode=mode, plots=plots, followers=followers, domain_id=domain_id, rt_priority=rt_priority
+        )
+    from hybrid_bringup.graph_runner import follower_namespaces
+    from hybrid_bringup.live_view import live_view
+    from hybrid_bringup.processes import isolated_env
+
+    env = isolated_env(domain_id)  # the graph's environment: the markers node must share its ROS_DOMAIN_ID
+    with live_view(name, out_dir, env, follower_namespaces(followers), browser=live == 'view') as url:
+        if url:
+            print(f'browser view: {url} (open it on this machine; it closes when the run ends)', flush=True)
+        return run_graph(
+            scenario,
+            out_dir,
+            mode=mode,
+            plots=plots,
+            followers=followers,
+            domain_id=int(env['ROS_DOMAIN_ID']),
+            rt_priority=rt_priority,
+        )
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -164,13 +198,30 @@ def main(argv: list[str] | None = None) -> int:
         else:
             out = args.out or ROOT / 'runs' / f'{label}-{stamp}'
         try:
+            live = 'view' if args.view else 'markers' if args.markers else ''
             metrics = run_one(
-                name, args.mode, args.duration, out, not args.no_plots, args.followers, args.domain_id, args.rt_priority
+                name,
+                args.mode,
+                args.duration,
+                out,
+                not args.no_plots,
+                args.followers,
+                args.domain_id,
+                args.rt_priority,
+                live,
             )
         except (ConfigError, UnreachablePoseError) as exc:
             print(f'error: {exc}', file=sys.stderr)
             failed.append(label)
             continue
+        except GraphRunInterrupted as exc:  # Ctrl-C / SIGTERM: the part that ran is analysed; no further scenario
+            print(f'error: scenario {label}: {exc}', file=sys.stderr)
+            for note in getattr(exc, '__notes__', []):
+                print(f'  {note}', file=sys.stderr)
+            if exc.metrics is not None:
+                print(f'  metrics of the part that ran (complete: false): {out / "metrics.json"}', file=sys.stderr)
+            failed.append(label)
+            break
         except GraphRunError as exc:
             print(f'error: scenario {label}: {exc}', file=sys.stderr)
             failed.append(label)

@@ -9,7 +9,7 @@ sourced in a bash subprocess, and there
 - ``config/`` is found as ``hybrid_bringup``'s installed share data through ``ament_index_python``
   (the source tree's ``config/`` is not reachable from an installed module);
 - the follower node's installed console script, started with ``-p scenario_file:=circle_step``,
-  reaches 'ready' and stops cleanly on SIGINT (status 0).
+  reaches 'configured' (autostart: then active) and stops cleanly on SIGINT (status 0).
 
 Before config/ was installed as share data the node refused with ``unknown scenario 'circle_step':
 choose one of []``.
@@ -160,9 +160,9 @@ def test_installed_workspace_runs_a_node_that_finds_its_scenario(tmp_path: Path)
         text=True,
     )
     try:
-        seen = _wait_for(proc, 'follower controller ready', READY_TIMEOUT_S)
+        seen = _wait_for(proc, 'follower controller configured', READY_TIMEOUT_S)
         output = ''.join(seen)
-        assert 'follower controller ready' in output, f'the installed node did not get ready:\n{output}'
+        assert 'follower controller configured' in output, f'the installed node did not get ready:\n{output}'
         proc.send_signal(signal.SIGINT)
         assert proc.wait(timeout=STOP_TIMEOUT_S) == 0, f'status {proc.returncode} after SIGINT:\n{output}'
     finally:

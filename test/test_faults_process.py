@@ -58,8 +58,8 @@ def start_run(out: Path, duration: float = 20.0) -> subprocess.Popen:
 
 
 def wait_stepping(proc: subprocess.Popen, out: Path, seconds: float = 1.0) -> dict[str, int]:
-    """Wait until the lockstep clock has published t_0, then ``seconds`` more; returns the PIDs."""
-    log = out / 'logs' / 'lockstep_clock.log'
+    """Wait until the coordinator has published t_0, then ``seconds`` more; returns the PIDs."""
+    log = out / 'logs' / 'coordinator.log'
     deadline = time.monotonic() + 60
     while not (log.exists() and 'publishing t_0' in log.read_text()):
         assert proc.poll() is None, proc.communicate()
@@ -113,6 +113,8 @@ def steps_by_topic(bag: Path) -> dict[str, list[int]]:
     with Reader(bag) as reader:
         for conn, _ts, raw in reader.messages():
             msg = STORE.deserialize_cdr(raw, conn.msgtype)
+            if conn.topic != '/clock' and not hasattr(msg, 'header'):
+                continue  # /tf, /robot_description: added after the run, not per-step topics of the loop
             stamp = msg.clock if conn.topic == '/clock' else msg.header.stamp
             k = (stamp.sec * 10**9 + stamp.nanosec) // PERIOD_NS
             out.setdefault(conn.topic, []).append(k)
@@ -138,10 +140,10 @@ def test_sigkilled_controller_stops_the_run_and_keeps_the_bag(tmp_path):
     # 3 s after t_0 (of a 6-17 s run): localhost discovery can hold step 0 for over a second after the
     # coordinator saw every reader matched (one CI run had no follower command 1 s in); 3 s is still mid-run.
     pids = wait_stepping(proc, out, seconds=3.0)
-    os.kill(pids['follower_controller'], signal.SIGKILL)
+    os.kill(pids['/follower/controller'], signal.SIGKILL)
     status, err, took = finish(proc)
     assert status != 0
-    assert 'node follower_controller was killed by SIGKILL' in err, err
+    assert 'node /follower/controller was killed by SIGKILL' in err, err
     assert stop_seconds(err) < STOP_BOUND_S and took < 10.0, err
     assert_no_orphans(pids)
     bag = out / 'bag'
@@ -155,13 +157,12 @@ def test_sigkilled_controller_stops_the_run_and_keeps_the_bag(tmp_path):
 def test_sigkilled_recorder_bag_is_salvaged(tmp_path):
     out = tmp_path / 'run'
     proc = start_run(out)
-    # 3 s in (of ~5.5 s): a writer that matched the recorder late delivers its transient-local history
-    # only then; killed at 1.5 s, one run's salvaged bag had no follower command yet (a flake, not a loss).
+    # 3 s in (of ~5.5 s): killed at 1.5 s, one run's salvaged bag had no follower command yet (a flake, not a loss).
     pids = wait_stepping(proc, out, seconds=3.0)
-    os.kill(pids['recorder'], signal.SIGKILL)
+    os.kill(pids['/recorder'], signal.SIGKILL)
     status, err, _ = finish(proc)
     assert status != 0
-    assert 'node recorder was killed by SIGKILL' in err and 'salvaged' in err, err
+    assert 'node /recorder was killed by SIGKILL' in err and 'salvaged' in err, err
     assert_no_orphans(pids)
     assert (out / 'bag.partial').is_dir()  # the damaged original, kept
     steps = steps_by_topic(out / 'bag')  # opens with rosbags
@@ -186,6 +187,13 @@ def test_signal_to_run_all_stops_cleanly(tmp_path, sig):
     assert 'closed cleanly' in err and not (out / 'bag.partial').exists()
     steps = steps_by_topic(out / 'bag')
     assert_contiguous_up_to(steps, max(steps['/follower/joint_command']) - 1)
+    # the part that ran is analysed: metrics.json marked incomplete, its time series up to the last full step
+    metrics = json.loads((out / 'metrics.json').read_text())
+    assert metrics['complete'] is False and metrics['mode'] == 'lockstep', metrics
+    rows = len((out / 'timeseries.csv').read_text().splitlines()) - 1
+    assert 50 < rows < 2000 and metrics['duration_s'] == pytest.approx(rows * 0.01), (rows, metrics['duration_s'])
+    assert max(steps['/follower/joint_command']) - 1 <= rows <= max(steps['/follower/joint_command']) + 1
+    assert 'metrics of the part that ran (complete: false)' in err, err
 
 
 def test_unusable_output_folder_fails_before_any_node_starts(tmp_path):

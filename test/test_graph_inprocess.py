@@ -352,7 +352,7 @@ def test_realtime_graph_runs(context):
                 Parameter('period', value=0.01),
                 Parameter('steps', value=1),
                 Parameter('plants', value=['leader', 'follower']),
-                Parameter('start_only', value=True),
+                Parameter('clock_mode', value='realtime'),
             ],
         ),
     ]

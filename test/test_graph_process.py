@@ -109,7 +109,7 @@ def test_failed_node_is_named_and_exit_status_nonzero(tmp_path):
         '--no-plots',
     )
     assert res.returncode != 0
-    assert 'follower_plant' in res.stderr or 'unreachable' in res.stderr
+    assert '/follower/plant' in res.stderr or 'unreachable' in res.stderr
 
 
 def test_comparison_law_runs_through_the_graph_bit_identically(tmp_path):

@@ -53,7 +53,7 @@ def test_reader_profiles():
     assert graph.TARGET_WRENCH.reader_profile(graph.RECORDER).depth == HISTORY_DEPTH
     clock = graph.CLOCK.reader_profile(graph.PLANT)
     assert clock.durability == DurabilityPolicy.VOLATILE  # any clock source matches the plants
-    assert graph.CLOCK.profile.durability == DurabilityPolicy.TRANSIENT_LOCAL
+    assert graph.CLOCK.profile.durability == DurabilityPolicy.VOLATILE  # live: a late reader gets no history
     assert graph.DIAGNOSTICS.type_name == 'diagnostic_msgs/msg/DiagnosticArray'
     with pytest.raises(ValueError, match='no sensor'):
         graph.TopicSpec(
@@ -139,7 +139,7 @@ def test_the_nodes_build_the_specified_graph(context, tmp_path, clock_mode, engi
             parameter_overrides=[
                 Parameter('recorder', value=True),
                 Parameter('plant_engine', value=engine),
-                Parameter('start_only', value=clock_mode == 'realtime'),
+                Parameter('clock_mode', value=clock_mode),
             ],
         ),
         BagRecorder(

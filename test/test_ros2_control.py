@@ -111,3 +111,96 @@ def rclpy_node(context):
     from rclpy.node import Node
 
     return Node('ros2_control_probe', context=context)
+
+
+def _run_realtime(context, profile: str, seconds: float, scenario: str = 'robots/ur5_table_circle') -> dict[str, float]:
+    """A realtime run of ``scenario`` in one process on ``profile``: the follower's mean contact force and
+    distance to the leader's tool over the second half."""
+    from arm_sim.clock_node import LockstepClock
+    from arm_sim.plant_node import PlantNode
+    from hybrid_follower.follower_node import FollowerNode
+    from hybrid_leader.leader_node import LeaderNode
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.parameter import Parameter
+    from wall_sensor.sensor_node import WallSensorNode
+
+    common = [Parameter('scenario_file', value=scenario), Parameter('clock_mode', value='realtime')]
+    rc = [Parameter('interface_profile', value=profile)]
+    estimated = [Parameter('leader_acceleration', value='estimated')]
+    nodes = [
+        PlantNode(context=context, namespace='leader', parameter_overrides=common + rc),
+        PlantNode(context=context, namespace='follower', parameter_overrides=common + rc),
+        LeaderNode(context=context, namespace='leader', parameter_overrides=common + rc),
+        FollowerNode(context=context, parameter_overrides=common + rc + estimated),
+    ]
+    if profile == 'native':
+        nodes.append(WallSensorNode(context=context, namespace='follower', parameter_overrides=common))
+    start = Node_start(context)
+    executor = SingleThreadedExecutor(context=context)
+    for node in [*nodes, start.node]:
+        executor.add_node(node)
+    leader_plant, follower_plant = nodes[0], nodes[1]
+    try:
+        deadline = time.monotonic() + SPIN_DEADLINE_S
+        while leader_plant._timer is None and time.monotonic() < deadline:  # the start signal, once all are up
+            executor.spin_once(timeout_sec=0.05)
+            start.kick(
+                ready=follower_plant.count_subscribers('/clock') > 0 and leader_plant.count_subscribers('/clock') > 0
+            )
+        assert leader_plant._timer is not None, 'the plants never started'
+        begin = time.monotonic()
+        plant, model, leader = follower_plant.plant, follower_plant.model, leader_plant.plant
+        data, leader_data = model.new_data(), leader_plant.model.new_data()
+        forces, errors = [], []
+        contact = (
+            plant.contact_wrench if hasattr(plant, 'sensor_wrench') else lambda: plant.contact_wrench(plant.q, plant.qd)
+        )
+        while time.monotonic() - begin < seconds:
+            executor.spin_once(timeout_sec=0.02)
+            if time.monotonic() - begin > seconds / 2:  # the settled half: sample the plants as they are
+                forces.append(contact()[2])
+                _, tool = model.flange_pose(data, plant.q)
+                _, leader_tool = leader_plant.model.flange_pose(leader_data, leader.q)
+                errors.append(np.linalg.norm(tool[:2] - leader_tool[:2]))
+        return {'force_z': float(np.mean(forces)), 'xy_error': float(np.mean(errors)), 'samples': len(forces)}
+    finally:
+        executor.shutdown()
+        for node in [*nodes, start.node]:
+            node.destroy_node()
+    _ = LockstepClock  # the graph's coordinator is not needed: one process, one start signal
+
+
+class Node_start:
+    """Publishes the /clock start signal (what the coordinator's start_only mode does) until the plants run."""
+
+    def __init__(self, context) -> None:
+        from rclpy.node import Node
+        from rosgraph_msgs.msg import Clock
+
+        self.node = Node('start_signal', context=context)
+        self._pub = self.node.create_publisher(Clock, '/clock', 10)
+        self._clock = Clock
+
+    def kick(self, ready: bool) -> None:
+        if ready:
+            self._pub.publish(self._clock())
+
+
+@pytest.mark.flaky(reruns=2)  # wall-clock realtime on a shared machine (stall-proof realtime is issue 15)
+def test_follower_on_the_ros2_control_profile_tracks_and_regulates_force(context, tmp_path) -> None:
+    """The whole loop on ros2_control's conventions (broadcaster joint_states and wrench, Float64MultiArray
+    efforts, estimated leader q̈) presses 15 N and follows the leader as the loop on our own topics does
+    (the headless loop, which the lockstep graph reproduces bit for bit: test_graph_*)."""
+    from hybrid_bringup.headless import HeadlessSimulation
+    from hybrid_bringup.scenario import load_scenario
+
+    sim = HeadlessSimulation(
+        load_scenario('robots/ur5_table_circle').with_duration(4.0), leader_acceleration='estimated'
+    )
+    sim.run()
+    reference = sim.follower_plant.contact_wrench(sim.follower_plant.q, sim.follower_plant.qd)[2]  # settled at 4 s
+    result = _run_realtime(context, 'ros2_control', 4.0)
+    assert reference == pytest.approx(-15.0, abs=0.2)
+    assert result['samples'] > 20, result
+    assert result['force_z'] == pytest.approx(reference, abs=2.0), result  # mean F on the table, 15 N down
+    assert result['xy_error'] < 5e-3, result  # mean distance to the leader's tool (latency at 0.09 m/s)

@@ -21,6 +21,12 @@
   <exec_depend>trajectory_msgs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
+  <exec_depend>visualization_msgs</exec_depend>
+  <exec_depend>builtin_interfaces</exec_depend>
+  <exec_depend>pinocchio</exec_depend>
+  <!-- the browser view: meshcat (python3-meshcat-pip) and Pillow for the screenshot check -->
+  <exec_depend>python3-meshcat-pip</exec_depend>
+  <exec_depend>python3-pil</exec_depend>
   <!-- rosbags (MCAP bag writing/reading) comes from pip: requirements.lock -->
 
   <test_depend>python3-pytest</test_depend>

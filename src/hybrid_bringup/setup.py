@@ -33,6 +33,8 @@ setup(
     entry_points={
         'console_scripts': [
             'recorder = hybrid_bringup.recorder:main',
+            'markers_node = hybrid_bringup.markers_node:main',
+            'meshcat_server = hybrid_bringup.meshcat_server:main',
         ],
     },
 )

@@ -67,7 +67,7 @@ Lockstep protocol (deterministic; the coordinator is :mod:`arm_sim.clock_node`)
 
 Realtime (``clock_mode: realtime``)
     A wall-clock timer at 1/T, started by the first ``/clock`` message: the coordinator
-    (``start_only``) publishes t_0 once the whole graph is matched, so every plant starts at the
+    (``clock_mode: realtime``) publishes t_0 once the whole graph is matched, so every plant starts at the
     same instant (no blind sleep). The first tick publishes state t_0; every later tick
     integrates the period [t_k, t_k+1] with the commands applied *as they arrived* (zero-order
     hold): the previous torque until the wall-clock instant the command for step k arrived, that

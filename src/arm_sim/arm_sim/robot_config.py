@@ -124,6 +124,14 @@ RobotDescription = RobotConfig | UrdfRobotConfig
 """What a robot file describes: the thesis's DH arm or a URDF arm."""
 
 
+def robot_joint_names(robot: RobotDescription) -> list[str]:
+    """The robot's own joint names (the URDF's; the thesis arm ``joint_1..6``, as its exported URDF): what a
+    ros2_control joint_state_broadcaster publishes and a JointGroupEffortController's ``joints`` lists."""
+    if isinstance(robot, RobotConfig):
+        return [f'joint_{i}' for i in range(1, N_JOINTS + 1)]
+    return list(robot.joint_names)
+
+
 def graph_joint_names(robot: RobotDescription, prefix: str, arm: str) -> list[str]:
     """Joint names on the graph (JointState ``name``): the thesis arm ``<prefix>1..6`` ('' = '<arm>_joint_'),
     a URDF arm ``<prefix><URDF joint name>`` ('' = '<arm>_'), so a leader and a follower never share names."""

@@ -1,4 +1,5 @@
-"""Make the bag of a run whose recorder was killed openable again (rosbags only, no rclpy).
+"""Make the bag of a run whose recorder was killed openable again, and rewrite a bag with topics added
+(:func:`rewrite_bag`; rosbags only, no rclpy).
 
 What ``rosbags`` needs to open a rosbag2 MCAP bag: ``metadata.yaml`` in the bag folder (topics,
 counts, file list; ``rosbags.rosbag2.Reader`` refuses a folder without it) and an MCAP file that
@@ -20,9 +21,11 @@ from __future__ import annotations
 
 import shutil
 import struct
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
 from rosbags.rosbag2 import Reader, StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 
@@ -174,3 +177,90 @@ def salvage_bag(bag: Path) -> SalvageReport:
         writer.close()
     discarded = sum(c.bytes_total - c.bytes_read for c in contents)
     return SalvageReport(total, topics, discarded, damaged)
+
+
+@dataclass(frozen=True)
+class AddedTopic:
+    """A topic :func:`rewrite_bag` adds: name, ROS type, and whether ``ros2 bag play`` should latch it
+    (offered transient-local, depth 1: a description or static transforms a late subscriber needs)."""
+
+    name: str
+    msgtype: str
+    latched: bool = False
+
+
+def _offered(latched: bool) -> list[Qos]:
+    """The QoS a bag connection records as offered (``ros2 bag play`` publishes with it)."""
+    durability = QosDurability.TRANSIENT_LOCAL if latched else QosDurability.VOLATILE
+    unset = QosTime(sec=0, nsec=0)
+    return [
+        Qos(
+            QosHistory.KEEP_LAST,
+            1 if latched else 100,
+            QosReliability.RELIABLE,
+            durability,
+            unset,
+            unset,
+            QosLiveliness.AUTOMATIC,
+            unset,
+            False,
+        )
+    ]
+
+
+Derived = Callable[[str, int, bytes], Iterable[tuple[str, bytes]]]
+"""(topic, log time, raw CDR) of a recorded message -> the (added topic, CDR) messages that follow it."""
+
+
+def rewrite_bag(bag: Path, topics: Sequence[AddedTopic], head: Sequence[tuple[str, bytes]], derived: Derived) -> int:
+    """Rewrite ``bag`` (a rosbag2 MCAP folder) in place with ``topics`` added; returns the messages added.
+
+    ``head`` is written first, at the bag's start time; then every recorded message (same topic, type,
+    log time and raw bytes, in log-time order), each followed by what ``derived`` makes of it, at the
+    same log time. The MCAP file keeps its name (a viewer opening it sees the added topics). The
+    original is kept as ``<bag>.orig`` until the new bag is closed, and restored if writing fails.
+    """
+    bag = Path(bag)
+    original = bag.with_name(bag.name + '.orig')
+    if original.exists():
+        shutil.rmtree(original)
+    bag.rename(original)
+    store = get_typestore(Stores.ROS2_JAZZY)
+    added = 0
+    try:
+        with Reader(original) as reader:
+            writer = Writer(bag, version=9, storage_plugin=StoragePlugin.MCAP)
+            writer.open()
+            try:
+                copies = {
+                    c.id: writer.add_connection(
+                        c.topic,
+                        c.msgtype,
+                        typestore=store,
+                        offered_qos_profiles=getattr(c.ext, 'offered_qos_profiles', ()),
+                    )
+                    for c in reader.connections
+                }
+                new = {
+                    t.name: writer.add_connection(
+                        t.name, t.msgtype, typestore=store, offered_qos_profiles=_offered(t.latched)
+                    )
+                    for t in topics
+                }
+                for topic, data in head:
+                    writer.write(new[topic], reader.start_time, data)
+                    added += 1
+                for conn, log_time, raw in reader.messages():
+                    writer.write(copies[conn.id], log_time, raw)
+                    for topic, data in derived(conn.topic, log_time, raw):
+                        writer.write(new[topic], log_time, data)
+                        added += 1
+            finally:
+                writer.close()
+    except BaseException:
+        if bag.exists():
+            shutil.rmtree(bag)
+        original.rename(bag)
+        raise
+    shutil.rmtree(original)
+    return added

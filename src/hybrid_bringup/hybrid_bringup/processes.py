@@ -22,6 +22,8 @@ from typing import Any
 GRACE_S = 2.0  # SIGINT -> SIGKILL for the nodes (they hold nothing that needs flushing)
 RECORDER_GRACE_S = 5.0  # the recorder closes the bag: it gets longer
 POLL_S = 0.05  # supervision period
+RECORDER_PROCESS = '/recorder'
+"""The recorder's process (and node) name: it is stopped last, after every other node, so it records until the end."""
 
 
 class GraphRunError(RuntimeError):
@@ -98,6 +100,7 @@ class GraphRun:
         self.env = env
         self.pid_file = pid_file
         self._stopping = False
+        self.interrupted_by: str | None = None  # the signal that ended the run ('SIGINT', 'SIGTERM'), if one did
 
     def start(self) -> None:
         for p in self.processes:
@@ -155,8 +158,8 @@ class GraphRun:
             except ValueError:  # not the main thread
                 pass
         try:
-            recorder = [p for p in self.processes if p.name == 'recorder']
-            others = [p for p in self.processes if p.name != 'recorder']
+            recorder = [p for p in self.processes if p.name == RECORDER_PROCESS]
+            others = [p for p in self.processes if p.name != RECORDER_PROCESS]
             self.stop_seconds = {}
             self.killed = []
             for group in (others, recorder):
@@ -201,8 +204,9 @@ class GraphRun:
 def supervise(run: GraphRun, finishers: set[str], timeout: float) -> tuple[str | None, float, dict[str, int | None]]:
     """Start the run, wait for ``finishers``, stop every node; (failure or None, wall time, exit codes).
 
-    SIGINT/SIGTERM to this process interrupt the wait (the failure names the signal); the stop
-    itself always completes (signals are ignored while stopping).
+    SIGINT/SIGTERM to this process interrupt the wait (the failure names the signal, and so does
+    ``run.interrupted_by``; the wall time is then the time until the signal); the stop itself always
+    completes (signals are ignored while stopping).
     """
     interrupted: list[int] = []
 
@@ -222,6 +226,8 @@ def supervise(run: GraphRun, finishers: set[str], timeout: float) -> tuple[str |
         except KeyboardInterrupt:
             name = signal.Signals(interrupted[-1]).name if interrupted else 'SIGINT'
             failure = f'interrupted by {name}'
+            run.interrupted_by = name
+            wall = time.perf_counter() - t0
         except GraphRunError as exc:
             failure = str(exc)
         codes = run.stop()

@@ -2,19 +2,24 @@
 
 The topics, their types and QoS are those the graph specification (:mod:`hybrid_common.graph`)
 lists the recorder as a reader of, for the graph's clock mode and plant engine (``mujoco``: the
-follower plants' raw F/T readings ``ft_sensor_raw`` too); it reads each with the deep writer history
-(it may lag the loop).
+follower plants' raw F/T readings ``ft_sensor_raw`` too); it reads each with the deep history
+(:func:`hybrid_common.qos.deep`: reliable, volatile, 1000 samples), so it may lag the loop.
 
 Replaces ``ros2 bag record`` (not available from PyPI). It subscribes with ``raw=True`` so
 messages are stored exactly as they crossed the middleware, stamped with the receive time of the
 node's clock (wall time, as rosbag2 does). The scenario config used and the software version are
-written next to the bag (``scenario.yaml``, ``run_info.json``).
+written next to the bag (``scenario.yaml``, ``run_info.json``). The robot description and the
+frames (``/robot_description``, ``/tf_static``, ``/tf``) are added to the bag after the run
+(:func:`hybrid_bringup.robot_frames.add_robot_frames`, run by the graph runner): computing them here
+would cost the CPU the loop needs while it runs.
 
-Start-up: the recorder subscribes to every data topic first and subscribes to ``/clock`` only
-once each data subscription is matched to a publisher (except the optional ones: operator input and
-loop timing; the follower's status topics and ``/diagnostics`` are waited for). The lockstep coordinator waits for the
-``/clock`` subscriber count that includes the recorder, so no step is published before the
-recorder is ready.
+Start-up: the per-step topics are volatile, so the recorder must be matched before the first sample.
+It subscribes to every data topic first and subscribes to ``/clock`` only once each data subscription
+is matched to a publisher (except the optional ones: operator input and loop timing). The lockstep
+coordinator waits for the ``/clock`` subscriber count that includes the recorder, and in a graph run
+(``HYBRID_GRAPH`` set) for the recorder to pass the start barrier (:mod:`hybrid_common.start_barrier`:
+every subscription matched to its writers, and each writer matched to it from the writer's side),
+so no step is published before the recorder is ready.
 
 The bag is closed on SIGINT/SIGTERM (the writer's ``close()`` writes the MCAP summary and
 ``metadata.yaml``). The rosbags MCAP writer keeps messages in an in-memory chunk of up to 1 MiB;
@@ -37,6 +42,7 @@ from typing import Any
 from hybrid_common.graph import CLOCK, CLOCK_MODES, PLANT_ENGINES, RECORDER, GraphOptions
 from hybrid_common.graph import graph_topics as specified_topics
 from hybrid_common.node_runner import init_rclpy, make_executor, release
+from hybrid_common.start_barrier import join_start_barrier
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
 from rclpy.subscription import Subscription
@@ -86,7 +92,7 @@ class BagRecorder(Node):
         optional_topics: Collection[str] = frozenset(),
         **kwargs: Any,
     ) -> None:
-        super().__init__('bag_recorder', **kwargs)
+        super().__init__(RECORDER, **kwargs)
         topics = {**topics}
         topics.setdefault(CLOCK.name, (CLOCK.type_name, CLOCK.reader_profile(RECORDER)))
         self._typestore = get_typestore(Stores.ROS2_JAZZY)
@@ -197,6 +203,7 @@ def main(argv: list[str] | None = None) -> int:
     stop = init_rclpy(ros_args)
     graph = (args.followers, args.leader, args.clock_mode, args.plant_engine)
     node = BagRecorder(args.bag, graph_topics(*graph), optional_topics(*graph))
+    join_start_barrier(node)  # a graph run: the coordinator starts once this recorder is matched both ways
     info = json.loads(args.info)
     info['software_version'] = SOFTWARE_VERSION
     (args.bag.parent / 'run_info.json').write_text(json.dumps(info, indent=2) + '\n')

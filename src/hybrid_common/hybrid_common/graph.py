@@ -1,9 +1,11 @@
 """The node graph, specified once: every topic, its message type, QoS profile, writer and readers.
 
 Pure data (no node is created here). The nodes create their publishers and subscriptions from these
-entries, the lockstep coordinator (``arm_sim.clock_node``) waits for the readers they list, and the
-recorder (``hybrid_bringup.recorder``) records the topics they list; adding a reader or a topic here
-changes all of them.
+entries, the coordinator (``arm_sim.clock_node``) waits for the readers they list, the start barrier
+(``hybrid_common.start_barrier``) tells each node of a graph run how many peers each of its publishers
+and subscriptions must have matched, and the recorder (``hybrid_bringup.recorder``) records the topics
+they list; adding a reader or a topic here changes all of them. The node ids of :class:`GraphTopic`
+(``/<arm>/<role>``, ``coordinator``, ``recorder``) are the nodes' names in a graph run.
 
 Names. A topic is either relative, and then exists in the namespace of every arm of the kinds in
 ``arms`` (``joint_states`` -> ``/leader/joint_states``, ``/follower/joint_states``), or absolute

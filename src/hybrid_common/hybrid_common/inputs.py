@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -31,7 +32,9 @@ class CountsDrops:
 class DropCounter:
     """Counts dropped messages per reason (:data:`DROP_REASONS`) and logs them, throttled per reason.
 
-    ``total`` and ``by_reason`` are what the nodes expose (``node.dropped``, ``node.dropped_by_reason``).
+    ``total`` and ``by_reason`` are what the nodes expose (``node.dropped``, ``node.dropped_by_reason``);
+    ``last`` is the newest drop, :class:`LastDrop` (None before the first), which the follower reports
+    on ``/diagnostics`` so that the sender of a rejected message learns why.
     The first drop of each reason is logged at once, later ones at most every ``throttle_s`` seconds,
     with the running count of that reason.
     """
@@ -41,13 +44,16 @@ class DropCounter:
         self.throttle_s = throttle_s
         self.total = 0
         self.by_reason = new_counts()
+        self.last: LastDrop | None = None
         self._logged: dict[str, float] = {}
 
-    def __call__(self, reason: str, detail: str) -> None:
+    def __call__(self, reason: str, detail: str, topic: str = '') -> None:
+        """Count one drop; ``topic``: the topic the message came on ('' for a buffered sample never paired)."""
         if reason not in self.by_reason:
             raise ValueError(f'unknown drop reason {reason!r}')
         self.total += 1
         self.by_reason[reason] += 1
+        self.last = LastDrop(reason, topic, detail)
         now = time.monotonic()
         last = self._logged.get(reason)
         if last is None or now - last >= self.throttle_s:
@@ -56,8 +62,17 @@ class DropCounter:
                 f'dropped [{reason}] ({self.by_reason[reason]} for this reason, {self.total} in all): {detail}'
             )
 
-    def exc(self, exc: MessageError) -> None:
-        self(exc.reason, str(exc))
+    def exc(self, exc: MessageError, topic: str = '') -> None:
+        self(exc.reason, str(exc), topic)
+
+
+@dataclass(frozen=True)
+class LastDrop:
+    """The newest dropped message: its reason (:data:`DROP_REASONS`), the topic it came on, and what was wrong."""
+
+    reason: str
+    topic: str
+    detail: str
 
 
 MAX_LEAD_PERIODS = 10

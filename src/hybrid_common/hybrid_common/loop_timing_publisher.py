@@ -31,6 +31,7 @@ class LoopTimingPublisher:
         self.log = LoopTimingLog(fields)
         self._label = layout_label(fields)
         self._msg_type = spec.msg_type
+        self._node = node
         self._pub = node.create_publisher(spec.msg_type, name or spec.name, spec.profile)
         self._timer = node.create_timer(PUBLISH_EVERY_S, self.publish)
 
@@ -51,6 +52,12 @@ class LoopTimingPublisher:
         ]
         msg.data = float_array(rows.ravel())
         self._pub.publish(msg)
+
+    def destroy(self) -> None:
+        """Remove the publisher and the timer from the node (a managed node's cleanup; :meth:`flush` first)."""
+        self._timer.cancel()
+        self._node.destroy_timer(self._timer)
+        self._node.destroy_publisher(self._pub)
 
     def flush(self, timeout_s: float = 1.0) -> None:
         """Publish what is left and wait (bounded) until the subscribers have it (node shutdown)."""

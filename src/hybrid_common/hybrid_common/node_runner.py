@@ -16,6 +16,7 @@ from rclpy.signals import SignalHandlerOptions
 
 from hybrid_common.loop_timing import RT_PRIORITY_ENV
 from hybrid_common.parameters import ParameterError, one_line
+from hybrid_common.start_barrier import join_start_barrier
 
 
 def tune_process(logger: Any) -> None:
@@ -110,6 +111,11 @@ def release(executor: Executor | None, node: Node | None) -> None:
         node.destroy_node()
 
 
+def finalized(node: Node) -> bool:
+    """A managed node has been shut down (``ros2 lifecycle set <node> shutdown``): its process ends."""
+    return bool(getattr(node, 'finalized', False))
+
+
 def run_node(
     factory: Callable[[], Node], args: list[str] | None = None, done: Callable[[Node], bool] | None = None
 ) -> int:
@@ -119,7 +125,9 @@ def run_node(
     (:class:`ParameterError`, ``ConfigError``, an unreachable initial pose) or an rclpy
     ``ParameterException`` (e.g. an override of the wrong type) is logged on one line and gives
     status 1: the node refuses to start. The node then spins until shut down, or until
-    ``done(node)`` is true (status ``node.exit_status``). A ``PlantDivergedError`` (an
+    ``done(node)`` is true (status ``node.exit_status``), or until a managed node
+    (:class:`hybrid_common.lifecycle.ManagedNode`) reaches ``finalized`` (``ros2 lifecycle set <node>
+    shutdown``; status 0). A ``PlantDivergedError`` (an
     ``ArithmeticError``) while spinning is logged and gives status 1. Finally the node is destroyed
     and rclpy shut down. Console scripts pass the returned status to ``sys.exit`` (setuptools'
     wrapper does ``sys.exit(main())``).
@@ -141,7 +149,8 @@ def run_node(
             return 1
         executor = make_executor()
         executor.add_node(node)
-        while rclpy.ok() and not stop and not (done is not None and done(node)):
+        join_start_barrier(node)  # a graph run: no sample before every peer is matched (start_barrier)
+        while rclpy.ok() and not stop and not (done is not None and done(node)) and not finalized(node):
             executor.spin_once(timeout_sec=0.1)
         return int(getattr(node, 'exit_status', 0))
     except (KeyboardInterrupt, ExternalShutdownException):

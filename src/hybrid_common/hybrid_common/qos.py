@@ -1,45 +1,34 @@
 """The graph's QoS profiles, defined once: every publisher and subscription uses one of these names.
 
-Which topic uses which profile is written in :mod:`hybrid_common.graph`. The lockstep loop (DESIGN
-section 8) only makes progress when every message of a step arrives, and the graph must reproduce
-the headless loop bit for bit, so the data path may not lose a sample:
+Which topic uses which profile is written in :mod:`hybrid_common.graph`. Two requirements meet here:
+a default-QoS subscriber (``ros2 topic echo``, ``QoSProfile(depth=10)``) must see *live* data, and the
+lockstep loop and the recorder must lose nothing (the loop stalls on a lost sample, the bag must hold
+every step, and the graph must reproduce the headless loop bit for bit).
 
-``STATE_QOS``, ``COMMAND_QOS``, ``SENSOR_QOS``
-    reliable, keep-last ``HISTORY_DEPTH`` (1000 samples = 10 s of sim time), **transient-local**.
-    Reliable because a lost state, wrench or command would stall lockstep (nothing is ever re-sent).
-    Depth 1000 because a reliable KEEP_LAST *writer* only re-sends what is still in its history:
-    the loop's own readers are at most one step behind, but the recorder is outside the loop and
-    may lag by hundreds of steps on a busy machine; with depth 10 it silently lost samples.
-    Realtime controllers read with depth 1 (:func:`latest_only`), so they never work through a
-    backlog. Transient-local because discovery between two processes is pairwise: the coordinator
-    seeing every node matched *to itself* does not prove that e.g. the follower controller is
-    already matched to the leader plant when state t_0 goes out; with transient-local the
-    late-matched reader still receives it from the writer's history (samples a node already
-    processed are ignored by stamp). A transient-local reader is incompatible with a volatile
-    writer, so a foreign publisher on these topics must also be transient-local.
-    ``SENSOR_QOS`` is deliberately *not* rclpy's ``qos_profile_sensor_data`` (best effort): the
-    simulated wrist sensor is part of the deterministic loop.
-``CLOCK_QOS``
-    the coordinator's writer, the same shape. The coordinator publishes t_0 once the /clock
-    subscriptions are matched *as it sees them*; discovery is asymmetric, so a reader (seen on a
-    loaded machine: the recorder) can still miss the first samples - transient-local history lets
-    the recorder, which reads transient-local, still get them. A transient-local writer is
-    compatible with volatile and best-effort readers too, including rclpy's own ``/clock``
-    subscription of nodes run with ``use_sim_time``.
+``STATE_QOS``, ``COMMAND_QOS``, ``SENSOR_QOS``, ``CLOCK_QOS``, ``STATUS_QOS`` (every per-step topic)
+    reliable, **volatile**, keep-last ``HISTORY_DEPTH`` (1000 samples = 10 s of sim time). Volatile:
+    a reader that joins late gets nothing old. ``ros2 topic echo`` asks for transient-local only when
+    every publisher offers it (ros2topic's ``choose_qos``), so with volatile writers it prints the
+    samples published from the moment it subscribed, not a history 10 s old. Reliable with a deep
+    writer history: a matched reader that lags (the recorder on a busy machine, by hundreds of steps)
+    still gets every sample, because a reliable KEEP_LAST writer re-sends what is still in its history
+    and 1000 samples outlast any lag seen. The recorder loses nothing because it is *matched before
+    the first sample*: the lockstep coordinator (and, in realtime, the start signal) publishes t_0
+    only once every reader the graph specification lists, the recorder included, is matched, and the
+    recorder subscribes to ``/clock`` only once each of its data subscriptions is matched to its
+    writer (measured: ``test/test_live_topics.py``). ``SENSOR_QOS`` is deliberately *not* rclpy's
+    ``qos_profile_sensor_data`` (best effort): the simulated wrist sensor is part of the deterministic
+    loop. Nothing on the live graph is latched: the run's description (URDF, static transforms) is
+    written into the bag by the recorder, not published transient-local.
 ``CLOCK_READER_QOS``
-    how the plants read ``/clock``: reliable, keep-last 10, volatile, so that any clock source
-    matches them; a plant that missed a clock sample gets it again from the coordinator's
-    re-announcement (it repeats the current step's clock when nothing has moved for 0.2 s; a
-    repeated stamp is idempotent).
-``STATUS_QOS``
-    the same shape as the data topics: the follower's typed status topics and ``/diagnostics`` are
-    part of a run's record (the bag analysis reads F_d and the counters from them), and so are the
-    realtime loop-timing topics. With depth 10 a recorder that lagged on a busy machine lost some
-    (seen: 194 of 200 steps); volatile, a recorder that the status writer matched a few steps late
-    lost the first ones (seen: steps 0-24). A transient-local writer still matches volatile readers
-    (``ros2 topic echo`` with its default QoS).
+    how the plants read ``/clock``: reliable, keep-last 10, volatile, so that any clock source matches
+    them; a plant that missed a clock sample gets it again from the coordinator's re-announcement (it
+    repeats the current step's clock when nothing has moved for 0.2 s; a repeated stamp is idempotent).
 ``TARGET_QOS``
     reliable, keep-last 10, volatile: operator input, compatible with any peer.
+
+Volatile readers match volatile and transient-local writers alike, so a foreign publisher on any of
+these topics (a real driver, ``ros2 topic pub``, ``ros2 bag play``) matches whatever durability it offers.
 """
 
 from __future__ import annotations
@@ -47,19 +36,21 @@ from __future__ import annotations
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 HISTORY_DEPTH = 1000
-"""Writer history of the recorded topics: 1000 samples, 10 s of sim time at 100 Hz (see the module docstring)."""
+"""Writer history of the per-step topics (and the recorder's reader history): 1000 samples, 10 s of sim time at
+100 Hz, what a lagging reliable reader may fall behind without losing a sample (see the module docstring)."""
 
 OPERATOR_DEPTH = 10
 """History of the volatile profiles (operator input, the plants' /clock reader): nothing there is replayed."""
 
 
-def recorded_profile() -> QoSProfile:
-    """Reliable, transient-local, keep-last :data:`HISTORY_DEPTH`: the shape of every topic a run's record holds."""
+def live_profile() -> QoSProfile:
+    """Reliable, volatile, keep-last :data:`HISTORY_DEPTH`: every per-step topic (live for a late reader,
+    lossless for a matched one that lags)."""
     return QoSProfile(
         history=HistoryPolicy.KEEP_LAST,
         depth=HISTORY_DEPTH,
         reliability=ReliabilityPolicy.RELIABLE,
-        durability=DurabilityPolicy.TRANSIENT_LOCAL,
+        durability=DurabilityPolicy.VOLATILE,
     )
 
 
@@ -73,22 +64,23 @@ def volatile_profile() -> QoSProfile:
     )
 
 
-STATE_QOS = recorded_profile()
+STATE_QOS = live_profile()
 """``joint_states`` and ``joint_state_full`` of both arms."""
 
-COMMAND_QOS = recorded_profile()
+COMMAND_QOS = live_profile()
 """``joint_command`` of both arms; the coordinator and the recorder read it too."""
 
-SENSOR_QOS = recorded_profile()
+SENSOR_QOS = live_profile()
 """``wrench`` of the simulated wrist sensor: part of the deterministic loop, so reliable."""
 
-CLOCK_QOS = recorded_profile()
-"""``/clock`` as the coordinator writes it (and the recorder reads it)."""
+CLOCK_QOS = live_profile()
+"""``/clock`` as the coordinator writes it (and the recorder reads it); in realtime it is published at the control
+rate for the whole run (:mod:`arm_sim.clock_node`)."""
 
 CLOCK_READER_QOS = volatile_profile()
 """``/clock`` as the plants read it: volatile, so any clock source matches (``ros2 bag play --clock``)."""
 
-STATUS_QOS = recorded_profile()
+STATUS_QOS = live_profile()
 """The follower's status topics, ``/diagnostics`` and the realtime ``*_loop_timing`` topics."""
 
 TARGET_QOS = volatile_profile()

@@ -93,3 +93,19 @@ def command_vector(data: Sequence[float], joint_count: int, what: str = 'command
     if not np.isfinite(values).all():
         raise MessageError('non_finite', f'{what}: non-finite effort')
     return values
+
+
+class StepCounter:
+    """k of a stamp, counted from the first stamp seen: k = round((stamp - first) / T), never negative."""
+
+    def __init__(self, period_ns_: int) -> None:
+        self.period_ns = period_ns_
+        self.origin: int | None = None
+
+    def __call__(self, stamp_ns: int, what: str) -> int:
+        if self.origin is None:
+            self.origin = stamp_ns
+        k = round((stamp_ns - self.origin) / self.period_ns)
+        if k < 0:
+            raise MessageError('stamp_backwards', f'{what}: stamp before the first one ({stamp_ns} < {self.origin})')
+        return k

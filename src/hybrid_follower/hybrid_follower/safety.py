@@ -173,6 +173,12 @@ class SafeController:
         self.controller = make_controller(self.model, config, period=self.period)  # the nominal law (any family)
         self._laws[(config.controller, config.jacobian_damping)] = self.controller
 
+    def reset_law_state(self) -> None:
+        """Forget the laws' internal states: integrators, compliant references, Euler continuity."""
+        for law in self._laws.values():
+            law.reset()
+        self._euler = None
+
     def _law(self, controller: str, damping: float) -> HybridController:
         key = (controller, damping)
         if key not in self._laws:

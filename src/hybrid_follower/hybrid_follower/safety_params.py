@@ -54,6 +54,21 @@ PARAMETER_DOCS = {
     'hold_damping': 'a finite positive number [1/s]',
 }
 """What each safety parameter accepts (the text of the validation error)."""
+PARAMETER_RANGES: dict[str, tuple[float, float | None]] = {
+    'leader_stale_periods': (1, None),
+    'wrench_stale_periods': (1, None),
+    'state_stale_periods': (1, None),
+    'max_lead_periods': (1, None),
+    'min_singular_value': (0.0, None),
+    'euler_guard_cos': (0.0, 1.0),
+    'max_contact_force': (0.0, None),
+    'force_release_ratio': (0.0, 1.0),
+    'hold_stiffness': (0.0, None),
+    'hold_damping': (0.0, None),
+}
+"""The closed interval (low, high; None = unbounded) that contains every valid value of each safety
+parameter: the ROS descriptor's range. Where :data:`PARAMETER_DOCS` excludes an end (``> 0``, ``< 1``)
+or infinity, :func:`check_safety_parameter` rejects it (a ROS range always includes both ends)."""
 
 
 def check_safety_parameter(name: str, value: Any) -> str | None:

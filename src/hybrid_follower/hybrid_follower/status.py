@@ -17,6 +17,10 @@ A :class:`StatusReport` is what ``/diagnostics`` carries for one follower (one
                             joint torque was clipped
 ``leader_age_s``            t_k minus the stamp of the newest leader sample [s] (``nan`` before one)
 ``wrench_age_s``            likewise for the wrench
+``last_drop_reason``        the reason of the newest dropped message (``''`` before the first): what
+                            the sender of a rejected message (a wrong-frame target) reads
+``last_drop_topic``         the topic it came on (``''`` for a buffered sample never paired)
+``last_drop_detail``        what was wrong with it and what was expected
 ==========================  ==================================================================
 
 Integers are written in decimal, ages with ``repr`` (shortest round-trip form, ``nan``).
@@ -49,11 +53,15 @@ def steps_key(flag: str) -> str:
     return f'{flag}_steps'
 
 
+LAST_DROP_KEYS: tuple[str, ...] = ('last_drop_reason', 'last_drop_topic', 'last_drop_detail')
+"""The newest drop's keys (optional when reading: bags recorded before they existed lack them)."""
+
 DIAGNOSTIC_KEYS: tuple[str, ...] = (
     ('step', 'mode', 'flags', 'dropped')
     + tuple(dropped_key(r) for r in DROP_REASONS)
     + tuple(steps_key(f) for f in FLAGS)
     + ('leader_age_s', 'wrench_age_s')
+    + LAST_DROP_KEYS
 )
 """The keys of a follower's diagnostic values, in the order they are published."""
 
@@ -74,6 +82,9 @@ class StatusReport:
     flag_steps: Mapping[str, int] = field(default_factory=lambda: dict.fromkeys(FLAGS, 0))
     leader_age_s: float = math.nan
     wrench_age_s: float = math.nan
+    last_drop_reason: str = ''
+    last_drop_topic: str = ''
+    last_drop_detail: str = ''
 
     def __post_init__(self) -> None:
         if self.mode not in MODES:
@@ -124,12 +135,17 @@ class StatusReport:
         out += [(dropped_key(r), str(self.dropped_by_reason[r])) for r in DROP_REASONS]
         out += [(steps_key(f), str(self.flag_steps[f])) for f in FLAGS]
         out += [('leader_age_s', repr(float(self.leader_age_s))), ('wrench_age_s', repr(float(self.wrench_age_s)))]
+        out += [
+            ('last_drop_reason', self.last_drop_reason),
+            ('last_drop_topic', self.last_drop_topic),
+            ('last_drop_detail', self.last_drop_detail),
+        ]
         return out
 
     @classmethod
     def from_values(cls, values: Mapping[str, str]) -> StatusReport:
         """The report a set of diagnostic values describes (what :meth:`values` wrote; ValueError if not)."""
-        missing = [k for k in DIAGNOSTIC_KEYS if k not in values]
+        missing = [k for k in DIAGNOSTIC_KEYS if k not in values and k not in LAST_DROP_KEYS]
         if missing:
             raise ValueError(f'diagnostic values lack {missing}')
         try:
@@ -141,6 +157,7 @@ class StatusReport:
                 {f: int(values[steps_key(f)]) for f in FLAGS},
                 float(values['leader_age_s']),
                 float(values['wrench_age_s']),
+                *(values.get(k, '') for k in LAST_DROP_KEYS),
             )
         except KeyError as exc:
             raise ValueError(f'diagnostic values: unknown mode or flag {exc}') from None

@@ -24,11 +24,12 @@ from hybrid_common.graph import (
     STATUS_TOPICS,
     VELOCITY_ERROR,
 )
+from hybrid_common.inputs import LastDrop
 from hybrid_common.stamps import step_stamp
 from rclpy.duration import Duration
 from rclpy.node import Node
 
-from hybrid_follower.safety import FLAG, MODE_FAULT, StepOutput
+from hybrid_follower.safety import FLAG, MODE_FAULT, MODE_HYBRID, StepOutput
 from hybrid_follower.status import StatusReport
 
 DIAGNOSTICS_PERIOD_S = 1.0
@@ -56,12 +57,27 @@ class StatusPublisher:
     ``velocity_error`` (TwistStamped) in the follower's namespace, stamped t_k, frame ``frame_id``.
     ``/diagnostics``: the :class:`StatusReport` whenever mode, flags or a counter differs from the last
     one published, every :data:`DIAGNOSTICS_PERIOD_S` (the newest report with the current counters),
-    for each own-state watchdog report and once more from :meth:`flush` (node shutdown).
+    for each own-state watchdog report and once more from :meth:`flush` (node shutdown). Before the
+    first step a heartbeat is published only once a message was dropped (step -1, mode ``idle_mode``),
+    so that a rejected message is reported whatever the controller is doing. The newest drop
+    (``last_drop``) is in every report.
     """
 
-    def __init__(self, node: Node, namespace: str, frame_id: str, period: float, counters: Counters) -> None:
+    def __init__(
+        self,
+        node: Node,
+        namespace: str,
+        frame_id: str,
+        period: float,
+        counters: Counters,
+        last_drop: Callable[[], LastDrop | None] = lambda: None,
+        idle_mode: int = MODE_HYBRID,
+    ) -> None:
+        self._node = node
         self._period = period
         self._counters = counters
+        self._last_drop = last_drop
+        self._idle_mode = idle_mode
         self._typed: dict[str, tuple[Any, Any, Any, Callable[[Any, np.ndarray], None]]] = {}
         for spec in STATUS_TOPICS:  # reused messages (rclpy serializes on publish)
             msg = spec.msg_type()
@@ -79,7 +95,9 @@ class StatusPublisher:
 
     def _report(self, step: int, mode: int, flags: int, leader_age_s: float, wrench_age_s: float) -> StatusReport:
         dropped, flag_steps = self._counters()
-        return StatusReport(step, mode, flags, dict(dropped), dict(flag_steps), leader_age_s, wrench_age_s)
+        last = self._last_drop()
+        drop = ('', '', '') if last is None else (last.reason, last.topic, last.detail)
+        return StatusReport(step, mode, flags, dict(dropped), dict(flag_steps), leader_age_s, wrench_age_s, *drop)
 
     def step(self, k: int, out: StepOutput, leader_age_s: float, wrench_age_s: float) -> None:
         """Step k was computed: its typed status, and its report when mode, flags or a counter changed."""
@@ -108,9 +126,12 @@ class StatusPublisher:
         self._publish(self._report(*self._step))
 
     def heartbeat(self) -> None:
-        """The newest report with the current counters (nothing before the first step or watchdog report)."""
+        """The newest report with the current counters (before the first step or watchdog report: only
+        once a message was dropped)."""
         if self._step is not None:
             self._publish(self._report(*self._step))
+        elif self._last_drop() is not None:
+            self._publish(self._report(-1, self._idle_mode, 0, math.nan, math.nan))
 
     def _publish(self, report: StatusReport) -> None:
         msg = DiagnosticArray()
@@ -123,6 +144,13 @@ class StatusPublisher:
             tuple(report.dropped_by_reason.values()),
             tuple(report.flag_steps.values()),
         )
+
+    def destroy(self) -> None:
+        """Remove the publishers and the heartbeat timer from the node (lifecycle cleanup)."""
+        self._timer.cancel()
+        self._node.destroy_timer(self._timer)
+        for pub in [t[0] for t in self._typed.values()] + [self._diagnostics]:
+            self._node.destroy_publisher(pub)
 
     def flush(self, timeout_s: float = 1.0) -> None:
         """Node shutdown: the final report (so a bag holds the final counters), then wait (bounded)
