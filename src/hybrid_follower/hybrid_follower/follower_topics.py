@@ -49,7 +49,24 @@ class FollowerInputs(Protocol):
     def reject(self, exc: MessageError, topic: str) -> None: ...
 
 
-class FollowerTopics:
+class TopicProfile:
+    """What every interface profile shares: the subscriptions and the command publisher it made on the node."""
+
+    _node: LifecycleNode
+    _subs: list[Any]
+    _command_pub: Any
+
+    def close(self) -> None:
+        """Remove the subscriptions and the command publisher (lifecycle cleanup)."""
+        for sub in self._subs:
+            self._node.destroy_subscription(sub)
+        self._subs = []
+        if self._command_pub is not None:
+            self._node.destroy_lifecycle_publisher(self._command_pub)
+            self._command_pub = None
+
+
+class FollowerTopics(TopicProfile):
     """The own-topic profile of one follower controller (see the module docstring)."""
 
     def __init__(
@@ -93,15 +110,6 @@ class FollowerTopics:
         self._command_pub = self._node.create_lifecycle_publisher(
             JOINT_COMMAND.msg_type, JOINT_COMMAND.in_namespace(fns), JOINT_COMMAND.profile
         )
-
-    def close(self) -> None:
-        """Remove the subscriptions and the command publisher (lifecycle cleanup)."""
-        for sub in self._subs:
-            self._node.destroy_subscription(sub)
-        self._subs = []
-        if self._command_pub is not None:
-            self._node.destroy_lifecycle_publisher(self._command_pub)
-            self._command_pub = None
 
     def publish_command(self, k: int, period: float, tau: np.ndarray) -> None:
         """τ for the follower state t_k (``effort``, joint order of the follower's names; stamp t_k)."""

@@ -41,10 +41,10 @@ from rclpy.lifecycle import LifecycleNode
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-from hybrid_follower.follower_topics import FollowerInputs
+from hybrid_follower.follower_topics import FollowerInputs, TopicProfile
 
 
-class Ros2ControlTopics:
+class Ros2ControlTopics(TopicProfile):
     """The ros2_control profile of one follower controller (see the module docstring)."""
 
     def __init__(
@@ -93,14 +93,6 @@ class Ros2ControlTopics:
         self._command_pub = self._node.create_lifecycle_publisher(
             Float64MultiArray, self._topic(fns, commands_topic(self.effort_controller)), ROS2_CONTROL_QOS
         )
-
-    def close(self) -> None:
-        for sub in self._subs:
-            self._node.destroy_subscription(sub)
-        self._subs = []
-        if self._command_pub is not None:
-            self._node.destroy_lifecycle_publisher(self._command_pub)
-            self._command_pub = None
 
     def publish_command(self, k: int, period: float, tau: np.ndarray) -> None:
         """τ in the arm's joint order (the effort controller's ``joints``); no stamp in Float64MultiArray."""
