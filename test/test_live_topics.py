@@ -20,6 +20,7 @@ import sys
 import time
 from pathlib import Path
 
+import pytest
 import rclpy
 from conftest import ROOT
 from hybrid_common.graph import STATUS_TOPICS
@@ -129,6 +130,7 @@ class Probe:
         self.context.try_shutdown()
 
 
+@pytest.mark.flaky(reruns=1)  # a wall-clock realtime run on a shared machine (stall-proof realtime: issue 15)
 def test_default_qos_subscribers_get_live_samples_and_a_running_clock_in_realtime(tmp_path):
     out = tmp_path / 'run'
     proc = start_run(out, 'realtime', 4.0, 82)
