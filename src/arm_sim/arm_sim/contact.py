@@ -155,3 +155,13 @@ class Wall:
                 # Friction on the robot opposes sliding; the force *applied to the wall* is along v_t.
                 out[:3] += mu * fn * math.tanh(speed / self.config.friction_velocity) * v_t / speed
         return out
+
+
+def world_to_sensor(wrench_world: np.ndarray, rotation: np.ndarray) -> np.ndarray:
+    """Applied-to-environment wrench (world) -> wrench on the sensor in the sensor frame."""
+    return -np.concatenate([rotation.T @ wrench_world[:3], rotation.T @ wrench_world[3:]])
+
+
+def sensor_to_world(wrench_sensor: np.ndarray, rotation: np.ndarray) -> np.ndarray:
+    """Inverse of :func:`world_to_sensor`: the thesis's F in the world frame."""
+    return -np.concatenate([rotation @ wrench_sensor[:3], rotation @ wrench_sensor[3:]])

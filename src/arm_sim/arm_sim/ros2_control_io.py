@@ -35,6 +35,7 @@ from hybrid_common.validation import MessageError
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
+from arm_sim.contact import world_to_sensor
 from arm_sim.urdf_robot import UrdfRobotConfig
 
 
@@ -53,8 +54,7 @@ def sensor_frame_reading(node: Any) -> np.ndarray:
         return plant.sensor_wrench()
     wrench = plant.contact_wrench(plant.q, plant.qd)  # world, about the tool point (F on the environment)
     rotation, _ = node.model.flange_pose(node._hold_data, plant.q)
-    on_sensor = -np.concatenate([rotation.T @ wrench[:3], rotation.T @ wrench[3:]])  # tool frame, on the sensor
-    return node.model.tool_wrench_in_sensor_frame(on_sensor)
+    return node.model.tool_wrench_in_sensor_frame(world_to_sensor(wrench, rotation))
 
 
 class Ros2ControlPlantIO:

@@ -15,6 +15,7 @@ from typing import Any
 
 import eigenpy
 import numpy as np
+from hybrid_common.config import ConfigError, as_mapping, as_positive, as_vector, check_keys
 
 from arm_sim.euler import (
     MIN_COS_THETA,
@@ -273,3 +274,38 @@ class BaseFrameTrajectory:
             np.concatenate([rot_t @ vel[:3], theta_dot_b]),
             np.concatenate([rot_t @ acc[:3], theta_ddot_b]),
         )
+
+
+def nullspace_from_dict(data: object, key: str) -> NullspaceGains:
+    """``nullspace: {stiffness: k_n [1/s²], damping: d_n [1/s], rest_posture: [q...]}`` (follower and leader)."""
+    data = as_mapping(data, key)
+    check_keys(data, key, set(), {'stiffness', 'damping', 'rest_posture'})
+    rest = data.get('rest_posture')
+    return NullspaceGains(
+        as_positive(data.get('stiffness', NULLSPACE_STIFFNESS), f'{key}.stiffness', allow_zero=True),
+        as_positive(data.get('damping', NULLSPACE_DAMPING), f'{key}.damping', allow_zero=True),
+        None if rest is None else as_vector(rest, f'{key}.rest_posture', None),
+    )
+
+
+class NullspacePosture:
+    """The posture term of one redundant arm's controller: :func:`nullspace_torque` toward q_rest.
+
+    q_rest is the gains' ``rest_posture``, else the robot file's, else the configuration of the first
+    step (latched; :meth:`reset` forgets it). ``key`` names the config section in the length error."""
+
+    def __init__(self, gains: NullspaceGains, robot_rest: np.ndarray | None, n_joints: int, damping: float, key: str):
+        rest = gains.rest_posture
+        if rest is not None and len(rest) != n_joints:
+            raise ConfigError(f'{key}.rest_posture: expected {n_joints} entries (one per joint), got {len(rest)}')
+        self.gains, self.damping = gains, damping
+        self._configured = rest if rest is not None else robot_rest
+        self.rest = self._configured
+
+    def reset(self) -> None:
+        self.rest = self._configured
+
+    def torque(self, mass_matrix: np.ndarray, jacobian: np.ndarray, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        if self.rest is None:
+            self.rest = np.array(q, dtype=float)  # hold the redundancy where the arm started
+        return nullspace_torque(mass_matrix, jacobian, q, qd, self.rest, self.gains, self.damping)

@@ -37,12 +37,11 @@ from arm_sim.euler import (
 from arm_sim.model import LWA, ArmModel
 from arm_sim.task_space import (
     JACOBIAN_DAMPING,
-    NULLSPACE_DAMPING,
-    NULLSPACE_STIFFNESS,
     NullspaceGains,
+    NullspacePosture,
     RigidTransform,
     leader_task_motion,
-    nullspace_torque,
+    nullspace_from_dict,
 )
 from hybrid_common.config import ConfigError, as_mapping, as_positive, as_vector, check_keys, choice
 
@@ -120,20 +119,6 @@ class HybridConfig:
             params,
             nullspace_from_dict(data.get('nullspace', {}), f'{key}.nullspace'),
         )
-
-
-def nullspace_from_dict(data: object, key: str) -> NullspaceGains:
-    """``nullspace: {stiffness: k_n [1/s²], damping: d_n [1/s], rest_posture: [q...]}`` (defaults:
-    arm_sim.task_space; rest_posture: the robot file's). The posture's length is checked against the
-    arm when the law is built."""
-    data = as_mapping(data, key)
-    check_keys(data, key, set(), {'stiffness', 'damping', 'rest_posture'})
-    rest = data.get('rest_posture')
-    return NullspaceGains(
-        as_positive(data.get('stiffness', NULLSPACE_STIFFNESS), f'{key}.stiffness', allow_zero=True),
-        as_positive(data.get('damping', NULLSPACE_DAMPING), f'{key}.damping', allow_zero=True),
-        None if rest is None else as_vector(rest, f'{key}.rest_posture', None),
-    )
 
 
 def _min_cos_theta(value: Any, key: str) -> float:
@@ -269,15 +254,11 @@ class HybridController:
         self._euler_map[4, 5] = self._euler_map[5, 5] = 0.0
         self._redundant = model.n_joints > 6  # null-space posture term (nullspace_torque)
         self._sensor_offset = model.sensor_in_tool is not None  # F/T sensor frame != tool frame
-        rest = config.nullspace.rest_posture
-        self._configured_rest = rest if rest is not None else model.rest_posture
-        self._rest: np.ndarray | None = self._configured_rest  # None: latched at the first step
+        self._posture = NullspacePosture(
+            config.nullspace, model.rest_posture, model.n_joints, config.jacobian_damping, 'follower.nullspace'
+        )
         if self._redundant:
             self._lower = np.tril_indices(model.n_joints, -1)
-        if rest is not None and len(rest) != model.n_joints:
-            raise ConfigError(
-                f'follower.nullspace.rest_posture: expected {model.n_joints} entries (one per joint), got {len(rest)}'
-            )
 
     @property
     def previous_euler(self) -> tuple[float, ...] | None:
@@ -291,7 +272,7 @@ class HybridController:
     def reset(self) -> None:
         """Forget the Euler continuity (and a latched null-space rest posture; the law has no other state)."""
         self._euler = None
-        self._rest = self._configured_rest
+        self._posture.reset()
 
     def compute(
         self,
@@ -356,10 +337,8 @@ class HybridController:
         if self._use_force:
             tau += np.dot(jac_t, force)
         if self._redundant:  # + (I - J^T J̄^T) τ_0: steers the self-motion, no task acceleration
-            if self._rest is None:
-                self._rest = np.array(q, dtype=float)  # hold the redundancy where the arm started
             mass = data.M.copy()
             mass[self._lower] = mass.T[self._lower]
-            tau += nullspace_torque(mass, jac, q, qd, self._rest, self.config.nullspace, self._damping)
+            tau += self._posture.torque(mass, jac, q, qd)
         self._euler = (phi, theta, psi)
         return HybridOutput(tau, pose, velocity, x_e, xd_e, f_e, u, force)

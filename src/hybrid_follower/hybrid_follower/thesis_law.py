@@ -37,10 +37,10 @@ import numpy as np
 from arm_sim.euler import MIN_COS_THETA
 from arm_sim.model import ArmModel, ArmTerms
 from arm_sim.task_space import (
+    NullspacePosture,
     TaskState,
     inverse_dynamics_torque,
     mobility_tensor,
-    nullspace_torque,
     pose_error,
     task_state,
 )
@@ -160,14 +160,14 @@ class ThesisLaw:
         self.data = model.new_data()
         self.config = config
         self.previous_euler: np.ndarray | None = None  # Θ of the last step (Euler-angle continuity)
-        rest = config.nullspace.rest_posture
-        self._configured_rest = rest if rest is not None else model.rest_posture
-        self.rest_posture = self._configured_rest  # null-space q_rest (redundant arms); None: the first q
+        self.posture = NullspacePosture(
+            config.nullspace, model.rest_posture, model.n_joints, config.jacobian_damping, 'follower.nullspace'
+        )
 
     def reset(self) -> None:
         """Forget the Euler continuity and a latched rest posture (the law has no other internal state)."""
         self.previous_euler = None
-        self.rest_posture = self._configured_rest
+        self.posture.reset()
 
     def compute(
         self,
@@ -192,17 +192,7 @@ class ThesisLaw:
             self.previous_euler,
         )
         if self.model.n_joints > 6:  # redundant arm: + the null-space posture term (not in the thesis)
-            if self.rest_posture is None:
-                self.rest_posture = np.array(q, dtype=float)
-            out.torque = out.torque + nullspace_torque(
-                terms.mass_matrix,
-                terms.jacobian,
-                q,
-                qd,
-                self.rest_posture,
-                self.config.nullspace,
-                self.config.jacobian_damping,
-            )
+            out.torque = out.torque + self.posture.torque(terms.mass_matrix, terms.jacobian, q, qd)
         self.previous_euler = out.pose[3:]
         return out
 

@@ -20,8 +20,9 @@ from arm_sim.task_space import (
     JACOBIAN_DAMPING,
     BaseFrameTrajectory,
     NullspaceGains,
+    NullspacePosture,
     inverse_dynamics_torque,
-    nullspace_torque,
+    nullspace_from_dict,
     pose_error,
     task_state,
 )
@@ -41,19 +42,11 @@ class TrackingGains:
     def from_dict(cls, data: object, key: str = 'leader.gains') -> TrackingGains:
         data = as_mapping(data, key)
         check_keys(data, key, {'K_p', 'K_d'}, {'jacobian_damping', 'nullspace'})
-        ns = as_mapping(data.get('nullspace', {}), f'{key}.nullspace')
-        check_keys(ns, f'{key}.nullspace', set(), {'stiffness', 'damping', 'rest_posture'})
-        defaults = NullspaceGains()
-        rest = ns.get('rest_posture')
         return cls(
             as_vector(data['K_p'], f'{key}.K_p', 6, positive=True),
             as_vector(data['K_d'], f'{key}.K_d', 6, positive=True),
             as_positive(data.get('jacobian_damping', JACOBIAN_DAMPING), f'{key}.jacobian_damping', allow_zero=True),
-            NullspaceGains(
-                as_positive(ns.get('stiffness', defaults.stiffness), f'{key}.nullspace.stiffness', allow_zero=True),
-                as_positive(ns.get('damping', defaults.damping), f'{key}.nullspace.damping', allow_zero=True),
-                None if rest is None else as_vector(rest, f'{key}.nullspace.rest_posture', None),
-            ),
+            nullspace_from_dict(data.get('nullspace', {}), f'{key}.nullspace'),
         )
 
 
@@ -66,13 +59,10 @@ class TrackingController:
         self.trajectory = trajectory
         self.gains = gains
         self._euler: np.ndarray | None = None
-        self.nullspace = gains.nullspace if model.n_joints > 6 else None
-        rest = gains.nullspace.rest_posture
-        if rest is not None and len(rest) != model.n_joints:
-            raise ConfigError(
-                f'leader.gains.nullspace.rest_posture: expected {model.n_joints} entries, got {len(rest)}'
-            )
-        self._rest = rest if rest is not None else model.rest_posture  # None: latched at the first step
+        posture = NullspacePosture(
+            gains.nullspace, model.rest_posture, model.n_joints, gains.jacobian_damping, 'leader.gains.nullspace'
+        )
+        self.posture = posture if model.n_joints > 6 else None
 
     def compute(self, t: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         terms = self.model.terms(self.data, q, qd)
@@ -81,12 +71,8 @@ class TrackingController:
         x_d, xd_d, xdd_d = self.trajectory.sample(t)
         u = xdd_d + self.gains.K_d * (xd_d - state.velocity) + self.gains.K_p * pose_error(x_d, state.pose)
         tau = inverse_dynamics_torque(terms, state, u, self.gains.jacobian_damping)
-        if self.nullspace is not None:
-            if self._rest is None:
-                self._rest = np.array(q, dtype=float)  # hold the redundancy where the arm started
-            tau = tau + nullspace_torque(
-                terms.mass_matrix, terms.jacobian, q, qd, self._rest, self.nullspace, self.gains.jacobian_damping
-            )
+        if self.posture is not None:
+            tau = tau + self.posture.torque(terms.mass_matrix, terms.jacobian, q, qd)
         return tau
 
 

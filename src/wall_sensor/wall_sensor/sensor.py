@@ -22,6 +22,8 @@ from pathlib import Path
 
 import numpy as np
 from arm_sim.contact import Wall, WallConfig
+from arm_sim.contact import sensor_to_world as sensor_to_world  # re-exported: the sensor's frame conventions
+from arm_sim.contact import world_to_sensor as world_to_sensor
 from arm_sim.model import ArmModel
 from arm_sim.robot_config import RobotDescription
 from arm_sim.world import load_world
@@ -51,16 +53,6 @@ class SensorConfig:
             as_positive(data.get('cutoff_hz', 0.0), f'{key}.cutoff_hz', allow_zero=True),
             as_int(data.get('seed', 0), f'{key}.seed', 0),
         )
-
-
-def world_to_sensor(wrench_world: np.ndarray, rotation: np.ndarray) -> np.ndarray:
-    """Applied-to-environment wrench (world) -> wrench on the sensor in the sensor frame."""
-    return -np.concatenate([rotation.T @ wrench_world[:3], rotation.T @ wrench_world[3:]])
-
-
-def sensor_to_world(wrench_sensor: np.ndarray, rotation: np.ndarray) -> np.ndarray:
-    """Inverse of :func:`world_to_sensor`: the thesis's F in the world frame."""
-    return -np.concatenate([rotation @ wrench_sensor[:3], rotation @ wrench_sensor[3:]])
 
 
 class ForceTorqueSensor:
