@@ -24,6 +24,7 @@ from arm_sim.contact import WallConfig
 from arm_sim.euler import euler_zyx, rotation_zyx
 from arm_sim.ik import UnreachablePoseError, solve_ik
 from arm_sim.model import ArmModel
+from arm_sim.payload import ToolConfig, tool_from_source
 from arm_sim.plant import PlantConfig
 from arm_sim.robot_config import RobotDescription, load_robot_file
 from arm_sim.task_space import RigidTransform, damped_solve, task_state
@@ -137,6 +138,7 @@ class WorldSpec:
     wall: WallConfig
     plant: PlantConfig
     leader_robot: RobotDescription  # the leader arm (leader.robot_file; default the follower's robot)
+    tool: ToolConfig | None = None  # sensor.tool: the follower plant carries it (arm_sim.payload)
 
     @property
     def steps(self) -> int:
@@ -167,6 +169,10 @@ class WorldSpec:
                 f"leader.initial_guess: expected {leader_robot.n_joints} entries (the leader arm's joints), "
                 f'got {len(leader_start.initial_guess)}'
             )
+        plant = PlantConfig.from_dict(data.get('plant', {}))
+        tool = tool_from_source(data)
+        if tool is not None and tool.mass > 0 and plant.engine != 'builtin':
+            raise ConfigError(f'sensor.tool: not supported with plant.engine {plant.engine} (builtin plant only)')
         return cls(
             robot,
             robot_file,
@@ -176,8 +182,9 @@ class WorldSpec:
             initial_guess,
             leader_start,
             WallConfig.from_dict(data['wall']),
-            PlantConfig.from_dict(data.get('plant', {})),
+            plant,
             leader_robot,
+            tool,
         )
 
 

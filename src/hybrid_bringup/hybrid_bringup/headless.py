@@ -4,7 +4,8 @@ One control step k (t_k = k T):
   1. measure: leader q_l, q̇_l and q̈_l (the acceleration under the torque being applied),
      follower q, q̇ and the wrist sensor's wrench (sensor frame);
   2. leader controller: τ_l from its state and X_d(t_k);
-  3. follower controller: τ from the leader's measured motion, its own state, the wrench, F_d(t_k);
+  3. follower controller: τ from the leader's measured motion, its own state, the wrench, F_d(t_k)
+     (a controller with ``observe_wrench_age`` is first told the reading's age, ``sensor.delay_steps`` T);
   4. both plants integrate [t_k, t_k + T] with the torques held.
 The graph nodes run exactly these functions in the same order (lockstep), which is what makes
 the two bit-comparable.
@@ -15,6 +16,7 @@ from __future__ import annotations
 import numpy as np
 from arm_sim.contact import Wall
 from arm_sim.model import ArmModel
+from arm_sim.payload import payload_model
 from arm_sim.plant import make_plant, saturate
 from arm_sim.task_space import BaseFrameTrajectory
 from arm_sim.world import InitialStates, initial_states
@@ -64,7 +66,8 @@ class HeadlessSimulation:
         self, scenario: Scenario, *, controller_model: ArmModel | None = None, leader_acceleration: str = 'measured'
     ) -> None:
         """``controller_model``: the follower controller's own model when it differs from the plant's
-        (model-mismatch studies; default: the plant's). ``leader_acceleration``: 'measured' (q̈_l under
+        (model-mismatch studies; default: the plant's arm without ``sensor.tool``, which only the follower
+        plant carries, :attr:`plant_model`). ``leader_acceleration``: 'measured' (q̈_l under
         the applied torque, default) or 'estimated' (backward difference (q̇_l,k - q̇_l,k-1) / T, zero at
         k = 0, as the follower node's option of the same name)."""
         if leader_acceleration not in ('measured', 'estimated'):
@@ -77,7 +80,8 @@ class HeadlessSimulation:
         init = initial_states(self.model, scenario, self.leader_model)
         wall = Wall(scenario.wall)
         self.leader_plant = make_plant(self.leader_model, init.leader_q, init.leader_qd, None, scenario.plant)
-        self.follower_plant = make_plant(self.model, init.follower_q, None, scenario.wall, scenario.plant)
+        self.plant_model = payload_model(self.model, scenario.sensor.tool)  # self.model without a tool
+        self.follower_plant = make_plant(self.plant_model, init.follower_q, None, scenario.wall, scenario.plant)
         self.leader_controller = TrackingController(
             self.leader_model,
             BaseFrameTrajectory(scenario.leader.trajectory, scenario.leader.transform),
@@ -88,6 +92,7 @@ class HeadlessSimulation:
             self.leader_model, scenario.leader.transform, scenario.follower.control.min_cos_theta
         )
         self.controller = make_controller(controller_model or self.model, scenario, period=scenario.control_period)
+        self._observe_wrench_age = getattr(self.controller, 'observe_wrench_age', None)
         self.limits = scenario.robot.torque_limits
         self.leader_limits = scenario.leader_robot.torque_limits
         self.columns = timeseries_columns(self.model.n_joints, self.leader_model.n_joints)
@@ -117,6 +122,8 @@ class HeadlessSimulation:
             tau_l, _ = saturate(self.leader_controller.compute(t, ql, qdl), self.leader_limits)
             leader = self.observer.motion(ql, qdl, qddl)
             f_d = sc.follower.force_reference.wrench(t)
+            if self._observe_wrench_age is not None:
+                self._observe_wrench_age(self.sensor.reading_age_s)
             result = self.controller.compute(q, qd, leader, wrench_sensor, f_d, wrench_frame='sensor')
             tau, clipped = saturate(result.torque, self.limits)
             self.saturated_steps += clipped

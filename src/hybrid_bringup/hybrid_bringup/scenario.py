@@ -19,6 +19,7 @@ from typing import Any
 
 import numpy as np
 from arm_sim.contact import WallConfig
+from arm_sim.payload import ToolConfig
 from arm_sim.plant import PlantConfig
 from arm_sim.robot_config import RobotDescription
 from arm_sim.task_space import RigidTransform
@@ -86,6 +87,11 @@ class Scenario:
     @property
     def steps(self) -> int:
         return int(round(self.duration / self.control_period))
+
+    @property
+    def tool(self) -> ToolConfig | None:
+        """``sensor.tool``: the tool the follower plant carries (None: none), as :attr:`WorldSpec.tool`."""
+        return self.sensor.tool
 
     @property
     def leader_start(self) -> LeaderStart:

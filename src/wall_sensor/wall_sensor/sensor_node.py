@@ -7,6 +7,8 @@ Parameters (read-only, validated at start-up; unknown ones are refused)
     ``clock_mode`` (string)     'lockstep' (default) or 'realtime' (act on the newest input only)
     ``joint_name_prefix``       expected joint names ``<prefix>1..6``; '' (default) = '<namespace>_joint_'
                                 ('follower_joint_' at the root namespace)
+    ``delay_steps`` (integer)   transport delay n of the readings, 0..50 steps; -1 (default) = the scenario's
+                                ``sensor.delay_steps``
 
 Two modes, by the scenario's ``plant.engine`` (specified in :mod:`hybrid_common.graph`)
     ``builtin``  the sensor *computes* the reading: from each follower state (``joint_states``) and the
@@ -25,7 +27,10 @@ Topics (relative, i.e. in the follower's namespace)
                           sensor*, in the sensor frame (``header.frame_id`` = the scenario's
                           ``sensor.frame_id``, the flange frame), as a real wrist sensor reports it;
                           ``header.stamp`` = the stamp of the joint state (or raw reading) it measured,
-                          so the controller can pair the two exactly
+                          so the controller can pair the two exactly. With a delay of n steps the
+                          reading published on input k is the one measured on input k - n, stamped with
+                          *its* measurement time (t_{k-n}, the stamp of that input); nothing is published
+                          for the first n inputs (no reading has come through the delay yet)
     pub ``sensor_loop_timing``  realtime only: std_msgs/Float64MultiArray, per measured state its
                           step, the time since the previous one and the callback's compute time
                           (:mod:`hybrid_common.loop_timing`), about once a second
@@ -44,7 +49,9 @@ dependency on the controller packages.
 
 from __future__ import annotations
 
+import dataclasses
 import time
+from typing import Any
 
 import numpy as np
 from arm_sim.contact import Wall
@@ -57,14 +64,17 @@ from hybrid_common.inputs import MAX_LEAD_PERIODS, CountsDrops, DropCounter, Sta
 from hybrid_common.loop_timing import CONTROLLER_FIELDS
 from hybrid_common.loop_timing_publisher import FlushesLoopTiming, LoopTimingPublisher
 from hybrid_common.node_runner import run_node
-from hybrid_common.parameters import declare_graph_node, require
+from hybrid_common.parameters import declare, declare_graph_node, require
 from hybrid_common.stamps import period_ns, stamp_to_ns
 from hybrid_common.validation import MessageError, StepReference, step_of
 from hybrid_common.validation import wrench as valid_wrench
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
-from wall_sensor.sensor import ForceTorqueSensor, SensorSetup, load_sensor_setup
+from wall_sensor.sensor import MAX_DELAY_STEPS, ForceTorqueSensor, SensorSetup, load_sensor_setup
+
+SCENARIO_DELAY = -1
+"""``delay_steps`` parameter value that keeps the scenario's ``sensor.delay_steps``."""
 
 
 class RawWrenchInput:
@@ -105,10 +115,21 @@ class WallSensorNode(CountsDrops, FlushesLoopTiming, Node):
 
     def __init__(self, scenario: SensorSetup | None = None, node_name: str = 'wall_sensor', **kwargs) -> None:
         super().__init__(node_name, **kwargs)
+        delay = declare(
+            self,
+            'delay_steps',
+            SCENARIO_DELAY,
+            f"Transport delay of the readings [control steps], 0..{MAX_DELAY_STEPS}; {SCENARIO_DELAY} = the scenario's "
+            'sensor.delay_steps. A delayed reading is stamped with its measurement time',
+            value_range=(SCENARIO_DELAY, MAX_DELAY_STEPS),
+        )
         scenario_file, clock_mode, prefix, arm = declare_graph_node(self, 'follower')
         if scenario is None:
             require(bool(scenario_file), 'scenario_file', 'required (a scenario name or a file path)')
             scenario = load_sensor_setup(scenario_file)
+        if delay != SCENARIO_DELAY:
+            scenario = dataclasses.replace(scenario, sensor=dataclasses.replace(scenario.sensor, delay_steps=delay))
+        self.delay_steps = scenario.sensor.delay_steps
         self.joint_names = graph_joint_names(scenario.robot, prefix, arm)
         self.period = scenario.control_period
         self.frame_id = scenario.sensor.frame_id
@@ -154,7 +175,7 @@ class WallSensorNode(CountsDrops, FlushesLoopTiming, Node):
         if state is None:
             return
         k, q, qd = state
-        self._publish(k, msg, self.sensor.measure(q, qd), start_ns)
+        self._publish(k, self.sensor.measure(q, qd, msg.header.stamp), start_ns)
 
     def _on_raw(self, msg: WrenchStamped) -> None:
         start_ns = time.monotonic_ns()
@@ -162,14 +183,17 @@ class WallSensorNode(CountsDrops, FlushesLoopTiming, Node):
         if reading is None:
             return
         k, raw = reading
-        self._publish(k, msg, self.sensor.condition(raw), start_ns)
+        self._publish(k, self.sensor.condition(raw, msg.header.stamp), start_ns)
 
-    def _publish(self, k: int, msg: JointState | WrenchStamped, wrench: np.ndarray, start_ns: int) -> None:
-        """``wrench`` (sensor frame) stamped as the input ``msg`` it measured (step ``k``)."""
-        out = self._out  # reused (rclpy serializes on publish)
-        out.header.stamp = msg.header.stamp
-        set_wrench(out.wrench, wrench)
-        self._pub.publish(out)
+    def _publish(self, k: int, wrench: np.ndarray, start_ns: int) -> None:
+        """``wrench`` (sensor frame, the reading the delay line gave back on input ``k``) stamped with the
+        stamp of the input it measured; nothing while the delay line is still filling."""
+        stamp: Any = self.sensor.measured_at
+        if stamp is not None:
+            out = self._out  # reused (rclpy serializes on publish)
+            out.header.stamp = stamp
+            set_wrench(out.wrench, wrench)
+            self._pub.publish(out)
         if self._timing is not None:
             self._timing.answered(k, start_ns)
 
