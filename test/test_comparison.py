@@ -29,11 +29,12 @@ def test_compare_quick_writes_the_report_and_uses_its_cache(tmp_path, capsys):
         assert f'| {law} |' in text
     images = list((tmp_path / 'report' / 'img').glob('*.png'))
     assert images and sum(p.stat().st_size for p in images) < 1_000_000
-    assert len(list((tmp_path / 'cache').glob('*.json'))) >= 14
+    runs = len(compare.QUICK_CASES) * len(compare.CONTROLLER_ORDER)  # 14 before parallel_selected, hybrid_robust
+    assert len(list((tmp_path / 'cache').glob('*.json'))) >= runs
     capsys.readouterr()
     assert compare.main(args) == 0
     err = capsys.readouterr().err
-    assert err.count('(cached)') == 14
+    assert err.count('(cached)') == runs
 
 
 def test_a_diverging_plant_is_an_unstable_result_not_a_crash(monkeypatch):
@@ -74,3 +75,27 @@ def test_margin_model_of_the_thesis_law_is_the_stability_tools_model(w, k, d):
     assert rho == pytest.approx(expected, rel=1e-12)
     # and it depends on what it models: a 20 Hz low-pass on the force changes the loop
     assert abs(compare.normal_axis_spectral_radius('hybrid_thesis', {}, w, k, d, 0.01, alpha=0.7) - rho) > 1e-3
+
+
+def test_every_case_builds_for_every_column_and_the_new_cases_run():
+    """Every case's scenario builds for every column (variants included); a stiff delayed wall and the tool case
+    run and give the true-force figures of the targets."""
+    for case in compare.CASES:
+        for column in compare.CONTROLLER_ORDER:
+            sc = compare.case_scenario(case, column, 1.0)
+            assert sc.follower.control.controller == compare.cases.law_of(column)
+    sel = compare.case_scenario(compare.cases.case_by_name('circle_step'), 'parallel_selected', 1.0)
+    assert sel.follower.control.controller_params == {'force_axes': 'selection_force'}
+    delayed = compare.case_scenario(compare.cases.case_by_name('wall_k1e4_delay2'), 'hybrid_thesis', 1.0)
+    assert delayed.sensor.delay_steps == 2 and delayed.wall.stiffness == 1e4
+    tool = compare.case_scenario(compare.cases.case_by_name('tool_bias'), 'hybrid_thesis', 1.0)
+    assert tool.sensor.tool.mass == 1.0 and list(tool.sensor.bias) == compare.cases.BIAS
+    for name in ('wall_k1e4_delay1', 'tool_bias'):
+        rec = compare.simulate(name, 'hybrid_thesis', 2.0, 'headless', '/tmp')
+        m = rec['metrics']
+        assert m['finite'] and m['peak_force_ratio'] is not None and 'converging' in m
+    # the true force is the wall's, not the reading: with the tool and bias they differ
+    sc = compare.case_scenario(compare.cases.case_by_name('tool_bias'), 'hybrid_thesis', 2.0)
+    ts = run(sc)
+    f_true = compare.metrics.true_contact_forces(ts, sc)
+    assert np.nanmax(np.abs(f_true - ts[:, COL['fy']])) > 1.0

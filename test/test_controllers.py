@@ -262,10 +262,14 @@ def _solve_balance(y_of_force, wall, lo=0.0, hi=200.0):
     return 0.5 * (lo + hi)
 
 
+IDEAL = {'inner_loop': 'ideal'}  # the admittance's idealised inner loop (ID + J^T F): the impedance expressions
+
+
 @pytest.mark.parametrize('law', ['impedance', 'admittance'])
 def test_impedance_families_settle_where_their_spring_and_the_wall_imply(law):
-    """Default scenario (repulsive wall), F_d = 10 N: F = F_d + K (y_l - y) with F = field(y_w - y)."""
-    sc = variant('const_step', law, duration_s=4.0)
+    """Default scenario (repulsive wall), F_d = 10 N: F = F_d + K (y_l - y) with F = field(y_w - y), i.e. the
+    reference offset by F_d/K pressed through the law's spring (admittance: ideal inner loop)."""
+    sc = variant('const_step', law, params=IDEAL if law == 'admittance' else None, duration_s=4.0)
     ts = run(sc)
     k = controller_parameters(sc.follower.control)['K_d' if law == 'impedance' else 'K_a'][1]
     y_l = ts[-1, COL['yl']]
@@ -276,8 +280,11 @@ def test_impedance_families_settle_where_their_spring_and_the_wall_imply(law):
 
 @pytest.mark.parametrize('law, force_reference', [('impedance', True), ('impedance', False), ('admittance', True)])
 def test_impedance_families_on_a_spring_wall_are_springs_in_series(law, force_reference):
-    """Reference 10 mm inside a k = 1e4 wall: F = k/(k + K) (F_d + K (y_l - y_w)) (F_d = 0 if not used)."""
+    """Reference 10 mm inside a k = 1e4 wall: F = k/(k + K) (F_d + K (y_l - y_w)) = k K/(k + K) (y_r - y_w) with
+    the offset reference y_r = y_l + F_d/K (F_d = 0 if not used; admittance: ideal inner loop)."""
     params = None if force_reference else {'force_reference': False}
+    if law == 'admittance':
+        params = IDEAL
     sc = variant('const_step', law, params=params, duration_s=4.0, **spring_wall(1e4, 0.79))
     ts = run(sc)
     k_law = controller_parameters(sc.follower.control)['K_d' if law == 'impedance' else 'K_a'][1]
@@ -288,9 +295,7 @@ def test_impedance_families_on_a_spring_wall_are_springs_in_series(law, force_re
 
 def test_admittance_without_spring_regulates_the_force_and_stays_stiff_tangentially():
     """K_a = 0: the compliant offset integrates F_d - F until F = F_d; only the selected axis (S_f) complies."""
-    sc = variant(
-        'const_step', 'admittance', params={'K_a': [0, 0, 0, 0, 0, 0]}, duration_s=4.0, **spring_wall(1e4, 0.79)
-    )
+    sc = variant('const_step', 'admittance', params={'K_a': [0] * 6, **IDEAL}, duration_s=4.0, **spring_wall(1e4, 0.79))
     ctrl_ts = run(sc)
     assert ctrl_ts[-1, COL['fy']] == pytest.approx(10.0, rel=1e-3)
     assert abs(ctrl_ts[-1, COL['xl']] - ctrl_ts[-1, COL['x']]) < 1e-6
@@ -328,3 +333,51 @@ def test_yoshikawa_position_and_force_converge():
     for col, lcol in (('x', 'xl'), ('z', 'zl')):
         assert abs(ts_exact[-1, COL[lcol]] - ts_exact[-1, COL[col]]) < 1e-5
     assert ts_exact[-1, COL['fy']] == pytest.approx(20.0, rel=1e-3)
+
+
+def test_textbook_parallel_regulates_friction_the_selected_variant_leaves_it_to_the_position_loop():
+    """Circle on a spring wall with μ = 0.3: the textbook law (no selection matrix) answers the tangential force
+    error (F_d = 0 there) by shifting its tangential reference, but a sliding contact's friction stays μ F_n
+    whatever the shift, so the integral winds to its bound and the follower leaves the leader; the S_f variant
+    keeps the tangential axes on position control and follows the leader under the same friction force."""
+    friction = {**spring_wall(1e4, 0.8), 'wall.friction': 0.3, 'duration_s': 7.0}
+    out = {}
+    for name, params in (('textbook', None), ('selected', {'force_axes': 'selection_force'})):
+        ts = run(variant('circle_step', 'parallel', params=params, **friction))
+        late = ts[:, 0] > 4.0
+        tan = np.hypot(ts[late, COL['xl']] - ts[late, COL['x']], ts[late, COL['zl']] - ts[late, COL['z']])
+        f_tan = np.hypot(ts[late, COL['fx']], ts[late, COL['fz']])
+        out[name] = (float(np.sqrt(np.mean(tan**2))), float(np.mean(f_tan)), float(np.mean(ts[late, COL['fy']])))
+    assert out['selected'][1] == pytest.approx(0.3 * out['selected'][2], rel=0.1)  # μ F_n while sliding
+    assert out['textbook'][1] == pytest.approx(0.3 * out['textbook'][2], rel=0.1)  # still sliding
+    assert out['textbook'][0] > 10 * out['selected'][0]
+    assert (
+        out['textbook'][0]
+        > 0.5 * controller_parameters(variant('circle_step', 'parallel').follower.control)['position_offset_limit_m']
+    )  # the tangential shift sits near its bound
+
+
+def test_admittance_joint_servo_is_not_impedance_and_tracks_with_its_own_compliance():
+    """The real inner loop (differential IK + joint PD through M_c) yields c F = (e_y^T J_a M_c^-1 J^T e_y / ω²) F
+    under the contact force, in series with K_a and the wall: F = k (y_l - y_w + F_d/K_a) / (1 + k/K_a + k c);
+    the ideal inner loop gives back impedance's k/(k + K) F_d."""
+    from arm_sim.task_space import mobility_tensor, task_state
+
+    kw = {'duration_s': 4.0, **spring_wall(1e4, 0.79)}
+    servo = variant('const_step', 'admittance', **kw)
+    ts = run(servo)
+    ideal = run(variant('const_step', 'admittance', params={'inner_loop': 'ideal'}, **kw))
+    imped = run(variant('const_step', 'impedance', **kw))
+    assert ideal[-1, COL['fy']] == pytest.approx(imped[-1, COL['fy']], rel=1e-6)
+    p = controller_parameters(servo.follower.control)
+    arm = ArmModel(servo.robot)
+    ctrl = make_controller(arm, servo)
+    q = ts[-1, COL['q1'] : COL['q1'] + 6]
+    zero = np.zeros(6)
+    terms = arm.terms(arm.new_data(), q, zero)
+    w_c = mobility_tensor(task_state(terms, zero).analytical_jacobian, ctrl.joint_inertia, terms.jacobian)[1, 1]
+    k, k_a, c = 1e4, p['K_a'][1], w_c / p['inner_omega'] ** 2
+    expected = k * (ts[-1, COL['yl']] - 0.79 + 10.0 / k_a) / (1 + k / k_a + k * c)
+    assert ts[-1, COL['fy']] == pytest.approx(expected, rel=1e-2)
+    assert abs(ts[-1, COL['fy']] - imped[-1, COL['fy']]) > 0.1  # not the impedance law
+    assert abs(ts[-1, COL['xl']] - ts[-1, COL['x']]) < 2e-3 and abs(ts[-1, COL['zl']] - ts[-1, COL['z']]) < 2e-3

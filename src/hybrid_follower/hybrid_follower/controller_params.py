@@ -35,7 +35,8 @@ def controllers_file() -> Path:
 
 
 # Parameter kinds: 'gain' = 6 positive numbers, 'gain0' = 6 numbers >= 0, 'pose' = 6 numbers (expressions ok),
-# 'pos' = one positive number, 'pos0' = one number >= 0, 'bool', 'axes' = 6 x 0|1 or the string 'selection_force'.
+# 'pos' = one positive number, 'pos0' = one number >= 0, 'bool', 'axes' = 6 x 0|1 or the string 'selection_force',
+# 'choice:a|b' = one of the strings a, b, 'tool' = {mass, center_of_mass} (hybrid_robust).
 PARAMETERS: dict[str, dict[str, str]] = {
     'raibert_craig': {
         'K_pp': 'gain',
@@ -64,6 +65,7 @@ PARAMETERS: dict[str, dict[str, str]] = {
         'C_I': 'gain0',
         'position_offset_limit_m': 'pos',
         'integrate_above_N': 'pos0',
+        'force_axes': 'axes',
     },
     'impedance': {'M_d': 'gain', 'D_d': 'gain', 'K_d': 'gain0', 'force_reference': 'bool'},
     'admittance': {
@@ -74,6 +76,39 @@ PARAMETERS: dict[str, dict[str, str]] = {
         'K_pp': 'gain',
         'K_pd': 'gain',
         'offset_limit_m': 'pos',
+        'inner_loop': 'choice:joint_pd|ideal',
+        'inner_omega': 'pos',
+        'inner_zeta': 'pos',
+        'ik_gain': 'pos',
+        'gain_pose': 'pose',
+        'gain_pose_guess': 'pose',
+    },
+    'hybrid_robust': {  # hybrid_follower.robust_law (R.1-R.6 of its docstring)
+        'contact_transition': 'bool',
+        'gain_schedule': 'bool',
+        'force_integral': 'bool',
+        'select_force_error': 'bool',
+        'tool_compensation': 'bool',
+        'rotation_error': 'bool',
+        'approach_speed_m_s': 'pos',
+        'guard_distance_m': 'pos0',
+        'guard_gain_per_s': 'pos',
+        'impact_fraction': 'pos',
+        'stiffness_max_N_m': 'pos',
+        'contact_on_N': 'pos',
+        'contact_off_N': 'pos0',
+        'contact_loss_s': 'pos',
+        'force_rate_N_s': 'pos',
+        'stiffness_prior_N_m': 'pos',
+        'forgetting': 'pos',
+        'delay_window': 'pos',
+        'integral_gain_per_s': 'pos0',
+        'integral_limit_N': 'pos',
+        'tool': 'tool',
+        'tare_time_s': 'pos0',
+        'tare_max_force_N': 'pos',
+        'schedule_mobility': 'pos',
+        'schedule_damping': 'pos0',
     },
 }
 
@@ -109,6 +144,18 @@ def _parse(kind: str, value: Any, key: str) -> Any:
     if kind == 'bool':
         if not isinstance(value, bool):
             raise ConfigError(f'{key}: expected true or false, got {value!r}')
+        return value
+    if kind == 'tool':  # hybrid_robust's tool: {mass: kg, center_of_mass: [x, y, z] m, sensor frame}
+        data = as_mapping(value, key)
+        check_keys(data, key, {'mass', 'center_of_mass'}, {'note'})
+        return {
+            'mass': as_positive(data['mass'], f'{key}.mass', allow_zero=True),
+            'center_of_mass': as_vector(data['center_of_mass'], f'{key}.center_of_mass', 3),
+        }
+    if kind.startswith('choice:'):
+        allowed = kind.split(':', 1)[1].split('|')
+        if value not in allowed:
+            raise ConfigError(f'{key}: expected one of {", ".join(allowed)}, got {value!r}')
         return value
     if kind == 'axes':
         if value == 'selection_force':
@@ -171,6 +218,9 @@ def tuning_rule(model: ArmModel, scenario: Any, guess: np.ndarray, integral_frac
       proportional force gain 1 + K_fP = K_fp matches at every wall stiffness.
     * Integral action (laws that have one): corner ω_i = integral_fraction · K_fd (5 rad/s), an
       eighth of the continuous Routh limit of the matched loops on a rigid wall.
+    * The admittance's joint servo (its inner position loop): the Table A.3 translational loop in joint
+      space, τ = M_c (ω² (q_c - q) + 2 ζ ω (q̇_c - q̇)) + g with ω = √K_pp = 20 rad/s, ζ = K_pd / (2 ω) = 1,
+      M_c = M at the tuning configuration; its differential IK closes at λ = ω.
     """
     control = scenario.follower.control
     n = int(np.flatnonzero(np.asarray(control.selection_force))[0])
@@ -221,6 +271,7 @@ def _matched_gains(
 ) -> dict[str, dict[str, np.ndarray]]:
     """Each comparison law's section of ``controllers.yaml`` under the matching rule of :func:`tuning_rule`."""
     trans = np.array([1.0, 1.0, 1.0, 0.0, 0.0, 0.0])  # force-loop gains: translational axes (isotropic)
+    omega_n = float(np.sqrt(gains.K_pp[0]))  # Table A.3 translational bandwidth, 20 rad/s
     return {
         'raibert_craig': {
             'K_pp': gains.K_pp,
@@ -245,7 +296,13 @@ def _matched_gains(
             'K_a': mass * gains.K_pp,
             'K_pp': gains.K_pp,
             'K_pd': gains.K_pd,
+            # joint servo: the Table A.3 translational closed loop in joint space at the gain pose
+            'inner_omega': omega_n,
+            'inner_zeta': float(gains.K_pd[0]) / (2.0 * omega_n),
+            'ik_gain': omega_n,
+            'gain_pose': pose,
         },
+        'hybrid_robust': {'schedule_mobility': w},  # the gain schedule's w0: w at the tuning point
     }
 
 

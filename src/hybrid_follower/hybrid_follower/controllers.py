@@ -51,6 +51,7 @@ from hybrid_follower.hybrid import (
     HybridOutput,
     LeaderMotion,
 )
+from hybrid_follower.robust_law import RobustHybridController
 from hybrid_follower.thesis_law import force_error, velocity_error, world_force
 
 DEFAULT_PERIOD = 0.01  # s; DESIGN section 8 (100 Hz). Pass the scenario's control_period_s.
@@ -177,8 +178,17 @@ class _IntegralLaw(_TaskLaw):
     def __init__(self, model: ArmModel, config: HybridConfig, params: dict[str, Any], period: float) -> None:
         super().__init__(model, config, params, period)
         self.integrator = BoundedIntegrator(
-            self._s_f, params[self.integral_gain], params[self.integral_limit], period, params['integrate_above_N']
+            self.force_axes,
+            params[self.integral_gain],
+            params[self.integral_limit],
+            period,
+            params['integrate_above_N'],
         )
+
+    @property
+    def force_axes(self) -> np.ndarray:
+        """The axes the force loop acts on (1) and leaves alone (0): S_f unless a law says otherwise."""
+        return self._s_f
 
     def reset(self) -> None:
         super().reset()
@@ -259,24 +269,35 @@ class ParallelController(_IntegralLaw):
     """Chiaverini & Sciavicco (1993), parallel force/position control, task-space inverse dynamics.
 
     The position loop acts on *all* axes (no S_p); a PI force loop shifts its reference along the
-    force axes, and its integral action makes the force loop dominate there in steady state:
+    force axes A, and its integral action makes the force loop dominate there in steady state:
 
-        x_F = S_f (C_P F_e + C_I ∫F_e)                     (|x_F| bounded: anti-windup)
+        x_F = A (C_P F_e + C_I ∫F_e)                       (|x_F| bounded: anti-windup)
         u   = Ẍ_l + K_D Ẋ_e + K_P (X_e + x_F)
         τ   = ID(u) + J^T F
 
-    At equilibrium in contact F = F_d exactly whatever the wall position (the integral takes up the
-    offset); on the free axes the position converges to the leader.
+    ``force_axes`` sets A. The textbook form (``[1, 1, 1, 1, 1, 1]``, the default) has no selection
+    matrix: the PI acts on the whole force vector (where C_P, C_I are non-zero: the three forces), so
+    with F_d = 0 on the tangential axes a tangential contact force (friction) is regulated to zero
+    too, by shifting the tangential reference (up to the bound). ``selection_force`` gives A = S_f,
+    the selected variant (the comparison's ``parallel_selected``): the tangential axes are pure
+    position control. At equilibrium in contact F = F_d on A exactly whatever the wall position
+    (the integral takes up the offset); on the other axes the position converges to the leader.
     """
 
     name = 'parallel'
     integral_gain, integral_limit = 'C_I', 'position_offset_limit_m'
 
+    @property
+    def force_axes(self) -> np.ndarray:
+        """A: every axis (textbook) or S_f (``force_axes: selection_force``)."""
+        axes = self.params['force_axes']
+        return self._s_f if isinstance(axes, str) else np.asarray(axes, dtype=float)
+
     def compute(self, q, qd, leader: LeaderMotion, wrench, force_desired, wrench_frame: str = 'world') -> HybridOutput:
         p = self.params
         terms, state, force, x_e, xd_e, f_e = self._errors(q, qd, leader, wrench, force_desired, wrench_frame)
         z = self.integrator.update(f_e, force)
-        x_f = self._s_f * (p['C_P'] * f_e + p['C_I'] * z)
+        x_f = self.force_axes * (p['C_P'] * f_e + p['C_I'] * z)
         u = leader.acceleration + p['K_D'] * xd_e + p['K_P'] * (x_e + x_f)
         tau = self._id(terms, state, u) + terms.jacobian.T @ force
         return HybridOutput(tau, state.pose, state.velocity, x_e, xd_e, f_e, u, force)
@@ -285,15 +306,18 @@ class ParallelController(_IntegralLaw):
 class ImpedanceController(_TaskLaw):
     """Hogan (1985), impedance control in task space with force measurement and inverse dynamics.
 
-    Target impedance between the leader's motion and the follower (all six axes, diagonal M_d, D_d, K_d):
+    Target impedance between the reference X_r and the follower (all six axes, diagonal M_d, D_d, K_d):
 
-        M_d Ë_e + D_d Ẋ_e + K_d X_e = F - F_d         (F_d = 0 with force_reference: false)
-        u = Ẍ_l + M_d^-1 (D_d Ẋ_e + K_d X_e + F_d - F)
+        X_r = X_l + F_d / K_d                          (reference offset along the force axes by F_d/K_d,
+                                                        the users' practice; none with force_reference: false)
+        M_d Ë_r + D_d Ė_r + K_d (X_r - X) = F
+        u = Ẍ_l + M_d^-1 (D_d Ẋ_e + K_d X_e + F_d - F)  (K_d (X_r - X) = K_d X_e + F_d: the offset is the F_d term)
         τ = ID(u) + J^T F                              (the measured force is cancelled, then re-shaped)
 
-    There is no force loop: in steady state F = F_d + K_d (X_l - X), so against a wall of stiffness k
-    at y_w the force settles at k/(k + K_d) · (F_d + K_d (y_l - y_w)) - the reference's penetration
-    through the two springs in series.
+    There is no force loop: in steady state F = K_d (y_r - y) = F_d + K_d (y_l - y), so against a wall
+    of stiffness k at y_w the force settles at k K_d/(k + K_d) · (y_r - y_w) = k/(k + K_d) · (F_d +
+    K_d (y_l - y_w)): the offset reference's penetration through the two springs in series (F_d·k/(k + K_d)
+    with the leader on the wall plane).
     """
 
     name = 'impedance'
@@ -311,16 +335,33 @@ class AdmittanceController(_TaskLaw):
     """Admittance control (position-based impedance), as ros2_controllers' ``admittance_controller``.
 
     An outer mass-spring-damper driven by the F/T reading moves a compliant offset Δ of the reference
-    on the selected axes A (default S_f); a stiff inner position loop tracks X_c = X_l + Δ:
+    on the selected axes A (default S_f); an inner position loop tracks X_c = X_l + Δ:
 
         M_a Δ̈ + D_a Δ̇ + K_a Δ = A (F_d - F)           (Δ̈ held over the control period, as the plant's
-                                                         torque; |Δ| <= offset_limit_m, Δ̇ = 0 at the bound)
-        u = Ẍ_l + Δ̈ + K_pd (Ẋ_l + Δ̇ - Ẋ) + K_pp (X_l + Δ - X)
-        τ = ID(u) + J^T F                              (inner loop = the thesis's position loop, all axes)
+                                                         torque; |Δ| <= offset_limit_m, Δ̇ = 0 at the bound;
+                                                         F_d enters as the reference offset F_d/K_a)
 
-    Steady state: K_a Δ = F_d - F, i.e. F = F_d + K_a (y_l - y) on a selected axis, and against a
-    wall of stiffness k at y_w: F = k/(k + K_a) · (F_d + K_a (y_l - y_w)). K_a = 0 gives pure force
-    regulation (F -> F_d).
+    ``inner_loop: joint_pd`` (default) is the robot's own position servo, as under ros2_controllers'
+    admittance_controller (which writes joint position/velocity references through a differential IK):
+
+        q̇_c = J_a^-1(q_c) (Ẋ_c + λ (X_c - X(q_c)))     (closed-loop differential IK, q_c += T q̇_c)
+        q̈_c = J_a^-1(q_c) Ẍ_c,  Ẍ_c = Ẍ_l + Δ̈
+        τ   = M_c (q̈_c + ω² (q_c - q) + 2 ζ ω (q̇_c - q̇)) + g(q)
+
+    a joint PD with the reference's acceleration fed forward through a constant gain matrix
+    M_c = M(q at the gain pose) and gravity compensation: no configuration-dependent inertia, no
+    Coriolis terms, no J^T F (the contact force is a disturbance the servo's stiffness resists). Near
+    the gain pose every joint loop has the bandwidth ω. Without the Δ̈ feed-forward the admittance
+    (53 rad/s contact bandwidth by the tuning rule) would be faster than this 20 rad/s servo and
+    bounce on every wall (linear check: spectral radius 1.04 at the tuning point). ``inner_loop: ideal`` is
+    the previous idealisation, the thesis's position loop through inverse dynamics
+    (u = Ẍ_l + Δ̈ + K_pd (Ẋ_l + Δ̇ - Ẋ) + K_pp (X_l + Δ - X), τ = ID(u) + J^T F), which makes the law
+    the impedance law in another form.
+
+    Steady state (ideal inner loop): K_a Δ = F_d - F, i.e. F = F_d + K_a (y_l - y) on a selected axis,
+    and against a wall of stiffness k at y_w: F = k/(k + K_a) · (F_d + K_a (y_l - y_w)). The joint PD
+    adds its own compliance c = w / ω² in series (y = y_c - c F, w the mobility along the axis).
+    K_a = 0 gives pure force regulation (F -> F_d).
     """
 
     name = 'admittance'
@@ -331,11 +372,26 @@ class AdmittanceController(_TaskLaw):
         self.axes = self._s_f.copy() if isinstance(axes, str) else np.asarray(axes, dtype=float)
         self.offset = np.zeros(6)
         self.offset_velocity = np.zeros(6)
+        self.command_q: np.ndarray | None = None  # q_c of the joint servo (None: not started)
+        self._command_euler: np.ndarray | None = None
+        self._command_data = model.new_data()
+        if params['inner_loop'] == 'joint_pd':
+            try:
+                q_g = solve_ik(model, params['gain_pose'], params['gain_pose_guess'])
+            except UnreachablePoseError as exc:
+                raise ConfigError(f'controllers.admittance.gain_pose: {exc}') from None
+            m_c = model.terms(model.new_data(), q_g, np.zeros_like(q_g)).mass_matrix
+            omega, zeta = params['inner_omega'], params['inner_zeta']
+            self.joint_inertia = m_c  # M_c
+            self.joint_stiffness = omega * omega * m_c  # M_c ω²
+            self.joint_damping = 2.0 * zeta * omega * m_c  # M_c 2 ζ ω
 
     def reset(self) -> None:
         super().reset()
         self.offset = np.zeros(6)
         self.offset_velocity = np.zeros(6)
+        self.command_q = None
+        self._command_euler = None
 
     def _offset_reference(self, f_e: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(Δ_k, Δ̇_k, Δ̈_k) for this step; then advances the filter to k+1 exactly as the plant moves
@@ -352,12 +408,38 @@ class AdmittanceController(_TaskLaw):
         self.offset_velocity = np.where(clipped, 0.0, new_vel)
         return off, vel, acc
 
+    def _joint_reference(
+        self, q: np.ndarray, pose: np.ndarray, velocity: np.ndarray, acceleration: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(q_c, q̇_c, q̈_c) of this step from the closed-loop differential IK of X_c (q̈_c = J_a^-1 Ẍ_c, no
+        J̇_a term, as admittance_controller's joint accelerations); advances q_c to k+1. q_c starts at
+        the measured q (the servo holds where the robot is when the law starts)."""
+        q_c = q.copy() if self.command_q is None else self.command_q
+        zero = np.zeros_like(q_c)
+        state = task_state(
+            self.model.terms(self._command_data, q_c, zero), zero, self._command_euler, self.config.min_cos_theta
+        )
+        self._command_euler = state.pose[3:]
+        damping = self.config.jacobian_damping
+        rhs = velocity + self.params['ik_gain'] * pose_error(pose, state.pose)
+        qd_c = damped_solve(state.analytical_jacobian, rhs, damping)
+        qdd_c = damped_solve(state.analytical_jacobian, acceleration, damping)
+        self.command_q = q_c + self.period * qd_c
+        return q_c, qd_c, qdd_c
+
     def compute(self, q, qd, leader: LeaderMotion, wrench, force_desired, wrench_frame: str = 'world') -> HybridOutput:
         p = self.params
         terms, state, force, x_e, xd_e, f_e = self._errors(q, qd, leader, wrench, force_desired, wrench_frame)
         off, vel, acc = self._offset_reference(f_e)
-        u = leader.acceleration + acc + p['K_pd'] * (xd_e + vel) + p['K_pp'] * (x_e + off)
-        tau = self._id(terms, state, u) + terms.jacobian.T @ force
+        if p['inner_loop'] == 'ideal':
+            u = leader.acceleration + acc + p['K_pd'] * (xd_e + vel) + p['K_pp'] * (x_e + off)
+            tau = self._id(terms, state, u) + terms.jacobian.T @ force
+        else:
+            u = leader.acceleration + acc  # Ẍ_c, fed forward through J_a^-1 and M_c
+            q_now = np.asarray(q, dtype=float)
+            q_c, qd_c, qdd_c = self._joint_reference(q_now, leader.pose + off, leader.velocity + vel, u)
+            servo = self.joint_stiffness @ (q_c - q) + self.joint_damping @ (qd_c - qd)
+            tau = self.joint_inertia @ qdd_c + servo + terms.gravity
         return HybridOutput(tau, state.pose, state.velocity, x_e, xd_e, f_e, u, force)
 
 
@@ -369,6 +451,7 @@ LAWS = {
         ParallelController,
         ImpedanceController,
         AdmittanceController,
+        RobustHybridController,
     )
 }
 assert set(LAWS) | set(CONTROLLERS) == set(ALL_CONTROLLERS)

@@ -41,6 +41,14 @@ Parameters (:mod:`hybrid_follower.follower_parameters`; every one with its descr
                                      step counters are independent in realtime)
     ``world_frame`` (string)         frame_id accepted on ``target_wrench`` (default 'world'; '' also)
                                      and written on the status topics
+    ``sensor_delay_steps`` (integer) the wrench's transport delay n, 0..50 steps; -1 (default) = the
+                                     scenario's ``sensor.delay_steps``. Must equal the wall sensor node's
+                                     ``delay_steps`` (a graph run leaves both at -1): the reading stamped
+                                     t_{k-n} is step k's, steps 0..n-1 get a zero wrench (as the headless
+                                     sensor's delay line). With a mismatch the pairing is wrong: a larger
+                                     sensor delay stalls lockstep (the coordinator's ``step_timeout_s``)
+                                     and leaves realtime's wrench stale; a smaller one makes the law see
+                                     older readings than the sensor sends.
     watchdogs and guards (:mod:`hybrid_follower.safety`; numbers, integers accepted for doubles):
     ``leader_stale_periods`` (3), ``wrench_stale_periods`` (3), ``state_stale_periods`` (3),
     ``max_lead_periods`` (10), ``min_singular_value`` (1e-3), ``euler_guard_cos`` (0.02),
@@ -107,22 +115,23 @@ Status (:mod:`hybrid_follower.status_publisher`)
     ``dropped``, ``dropped_<reason>`` for each reason of ``hybrid_common.validation.DROP_REASONS``,
     ``<flag>_steps`` for each flag of ``hybrid_follower.safety.FLAGS`` (``saturated_steps`` = steps
     with a clipped torque), ``leader_age_s`` and ``wrench_age_s`` (t_k minus the stamp of the newest
-    sample of that input; ``nan`` before the first), ``last_drop_reason``, ``last_drop_topic`` and
-    ``last_drop_detail`` (the newest dropped message: why, from where, what was wrong). Published when
-    mode, flags or a counter differ from the last report published, at least once a second (the newest
-    report with the current counters; before the first step only once a message was dropped), at every
-    own-state watchdog report (realtime: mode fault, flag ``state_stale``, about the last computed step)
-    and once on shutdown, so a bag holds the final counters. The header stamp is t_k of the step reported.
-    Counters count from configure.
+    sample of that input, the wrench's including the sensor delay n T; ``nan`` before the first),
+    ``last_drop_reason``, ``last_drop_topic`` and ``last_drop_detail`` (the newest dropped message: why, from
+    where, what was wrong). Published when mode, flags or a counter differ from the last report published, at
+    least once a second (the newest report with the current counters; before the first step only once a message
+    was dropped), at every own-state watchdog report (realtime: mode fault, flag ``state_stale``, about the last
+    computed step) and once on shutdown, so a bag holds the final counters. The header stamp is t_k of the step
+    reported. Counters count from configure.
 
 Synchronisation (lockstep; :mod:`hybrid_follower.input_sync`)
-    Inputs are buffered by step index k (stamps are exact, :mod:`hybrid_common.stamps`). Step k is
-    computed once the node holds the leader state t_k (+ the leader acceleration t_k in measured
-    mode), the follower state t_k and the wrench t_k; steps are computed once each, in increasing
-    order, with the same functions in the same order as ``HeadlessSimulation.run`` (observer, F_d(t_k),
-    controller, saturate), so the commands are bit-identical to the headless loop. A message that is
-    malformed (wrong length, non-finite, unknown joint names, wrong frame, off-grid stamp), older
-    than the last computed step, too far in the future or pushed out of a full buffer is dropped and
+    Inputs are buffered by step index k (stamps are exact, :mod:`hybrid_common.stamps`). Step k is computed once
+    the node holds the leader state t_k (+ the leader acceleration t_k in measured mode), the follower state t_k
+    and the wrench t_k (with a sensor delay of n steps: the wrench stamped t_{k-n}, zeros for k < n); steps are
+    computed once each, in increasing order, with the same functions in the same order as
+    ``HeadlessSimulation.run`` (observer, F_d(t_k), the wrench's age t_k - its stamp to a law with
+    ``observe_wrench_age``, controller, saturate), so the commands are bit-identical to the headless loop. A
+    message that is malformed (wrong length, non-finite, unknown joint names, wrong frame, off-grid stamp),
+    older than the last computed step, too far in the future or pushed out of a full buffer is dropped and
     counted per reason (``dropped_<reason>``).
 
 Watchdogs (see the README table)
@@ -164,6 +173,7 @@ from hybrid_common.parameters import require
 from hybrid_common.stamps import step_time
 from hybrid_common.validation import MessageError
 from rclpy.parameter import Parameter
+from wall_sensor.sensor_node import SCENARIO_DELAY
 
 from hybrid_follower.follower_parameters import (
     CONTROL_NAMES,
@@ -267,6 +277,8 @@ class FollowerNode(CountsDrops, FlushesLoopTiming, ManagedNode):
         self.limits = scenario.robot.torque_limits
         self.sensor_frame = scenario.sensor_frame
         self.force_reference = scenario.follower.force_reference
+        delay = params.sensor_delay_steps
+        self.sensor_delay_steps = scenario.sensor_delay_steps if delay == SCENARIO_DELAY else delay
         self.follower_names = graph_joint_names(
             scenario.robot, params.follower_joint_prefix, params.follower_namespace.strip('/')
         )
@@ -290,7 +302,14 @@ class FollowerNode(CountsDrops, FlushesLoopTiming, ManagedNode):
         self.last_flags = 0
 
     def _new_synchroniser(self) -> InputSynchroniser:
-        return InputSynchroniser(self.period, self.realtime, self.measured_acceleration, self.safety, self._drops)
+        return InputSynchroniser(
+            self.period,
+            self.realtime,
+            self.measured_acceleration,
+            self.safety,
+            self._drops,
+            wrench_delay_steps=self.sensor_delay_steps,
+        )
 
     def _connect(self) -> None:
         """The interface profile's topics, the status and (realtime) the loop timing and the watchdog."""
@@ -483,7 +502,15 @@ class FollowerNode(CountsDrops, FlushesLoopTiming, ManagedNode):
         override = target.force
         if override is not None:
             f_d[:3] = override
-        out = safe.step(step.q, step.qd, step.leader, step.wrench, f_d, override=override is not None)
+        out = safe.step(
+            step.q,
+            step.qd,
+            step.leader,
+            step.wrench,
+            f_d,
+            override=override is not None,
+            wrench_age_s=step.wrench_age_s,
+        )
         if out.torque is not None:
             topics.publish_command(k, self.period, out.torque)
             if self._timing is not None:

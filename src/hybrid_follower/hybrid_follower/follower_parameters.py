@@ -41,6 +41,8 @@ from hybrid_common.ros2_control import DEFAULT_EFFORT_CONTROLLER, DEFAULT_FT_BRO
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from wall_sensor.sensor import MAX_DELAY_STEPS
+from wall_sensor.sensor_node import SCENARIO_DELAY
 
 from hybrid_follower.hybrid import HybridConfig, HybridGains
 from hybrid_follower.safety import SafetyParams, check_safety_parameter, safety_params_from
@@ -87,6 +89,7 @@ class FollowerParameters:
     interface_profile: str = 'native'  # or 'ros2_control' (hybrid_follower.ros2_control_topics)
     effort_controller: str = DEFAULT_EFFORT_CONTROLLER
     ft_broadcaster: str = DEFAULT_FT_BROADCASTER
+    sensor_delay_steps: int = SCENARIO_DELAY  # the wrench's transport delay n [steps]; SCENARIO_DELAY: the scenario's
 
     @property
     def measured_acceleration(self) -> bool:
@@ -270,6 +273,14 @@ def declare_follower_parameters(node: Node) -> tuple[FollowerParameters, float]:
         "'ros2_control' needs clock_mode 'realtime' and leader_acceleration 'estimated' "
         '(ros2_control has no lockstep and joint_state_broadcaster no accelerations)',
     )
+    sensor_delay = declare(
+        node,
+        'sensor_delay_steps',
+        SCENARIO_DELAY,
+        f"Transport delay n of the wrench [control steps], 0..{MAX_DELAY_STEPS}; {SCENARIO_DELAY} = the scenario's "
+        "sensor.delay_steps. Must equal the wall sensor node's delay_steps (the reading stamped t_k-n is step k's)",
+        value_range=(SCENARIO_DELAY, MAX_DELAY_STEPS),
+    )
     reject_unknown_parameters(node)
     params = FollowerParameters(
         scenario_file,
@@ -284,6 +295,7 @@ def declare_follower_parameters(node: Node) -> tuple[FollowerParameters, float]:
         profile,
         effort_controller,
         ft_broadcaster,
+        sensor_delay,
     )
     return params, float(target_timeout)
 

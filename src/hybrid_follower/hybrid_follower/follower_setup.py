@@ -1,4 +1,5 @@
-"""What the follower controller reads from a scenario file: the arm, the period, its law and F_d(t).
+"""What the follower controller reads from a scenario file: the arm, the period, its law, F_d(t), the sensor's
+frame and transport delay.
 
 The follower node loads its part of a scenario with :func:`load_follower_setup`, parsed by the same
 functions as the full scenario of ``hybrid_bringup`` (which builds on this package), so both see the
@@ -61,6 +62,7 @@ class FollowerSetup:
     follower: FollowerSpec
     leader_transform: RigidTransform  # leader base -> follower world
     sensor_frame: str  # frame_id the wrench must carry
+    sensor_delay_steps: int = 0  # sensor.delay_steps n: the wrench stamped t_{k-n} is step k's (wall_sensor.sensor)
 
 
 def load_follower_setup(name_or_path: str | Path) -> FollowerSetup:
@@ -72,5 +74,11 @@ def load_follower_setup(name_or_path: str | Path) -> FollowerSetup:
     except ConfigError as exc:
         raise ConfigError(f'{Path(str(name_or_path)).name}: {exc}') from None
     return FollowerSetup(
-        world.robot, world.leader_robot, world.control_period, follower, world.leader_start.transform, sensor.frame_id
+        world.robot,
+        world.leader_robot,
+        world.control_period,
+        follower,
+        world.leader_start.transform,
+        sensor.frame_id,
+        sensor.delay_steps,
     )

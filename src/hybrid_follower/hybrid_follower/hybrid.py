@@ -50,7 +50,9 @@ DEFAULT_CONTROLLER = 'hybrid_thesis'
 CONTROLLERS = (DEFAULT_CONTROLLER, 'position')
 # Laws it is compared with (hybrid_follower.controllers; build any of them with make_controller()).
 COMPARISON_CONTROLLERS = ('raibert_craig', 'yoshikawa', 'parallel', 'impedance', 'admittance')
-ALL_CONTROLLERS = CONTROLLERS + COMPARISON_CONTROLLERS
+# The extended law beyond the thesis (hybrid_follower.robust_law; built by make_controller() too).
+EXTENDED_CONTROLLERS = ('hybrid_robust',)
+ALL_CONTROLLERS = CONTROLLERS + COMPARISON_CONTROLLERS + EXTENDED_CONTROLLERS
 
 
 @dataclass(frozen=True)

@@ -17,6 +17,13 @@ passed as None (the safety layer's fallbacks apply); in lockstep the pending old
 abandoned (``unsynchronised``) and the newest follower state is answered. Inputs at or before a
 computed step are forgotten; those never used count as ``unsynchronised``, and so does the oldest
 sample of an input whose buffer is full (:data:`MAX_PENDING` steps).
+
+Sensor transport delay n (``wrench_delay_steps``, the scenario's ``sensor.delay_steps``): the sensor
+publishes on state t_k the reading measured at t_{k-n}, stamped t_{k-n}, and nothing for its first n
+inputs. The wrench stamped t_j is therefore step j + n's, in both modes: buffered, ordered and watched
+(staleness) as step j + n's, so a delayed reading is never stale for its delay; steps 0..n-1 get a
+zero wrench (pre-filled, as the headless sensor's delay line returns zeros). The wrench age (status,
+:attr:`StepInputs.wrench_age_s`) is state stamp minus wrench stamp, n T for a paired step.
 """
 
 from __future__ import annotations
@@ -24,6 +31,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from hybrid_common.stamps import period_ns
@@ -41,13 +49,15 @@ INPUTS = ('leader', 'wrench', 'state')
 @dataclass(frozen=True)
 class StepInputs:
     """What the controller computes step ``k`` from: the follower state, and the leader's (q_l, q̇_l, q̈_l)
-    and the wrench (sensor frame), each None when stale."""
+    and the wrench (sensor frame), each None when stale; ``wrench_age_s``: t_k minus the wrench's stamp [s]
+    (None without a wrench)."""
 
     k: int
     q: np.ndarray
     qd: np.ndarray
     leader: tuple[np.ndarray, np.ndarray, np.ndarray] | None
     wrench: np.ndarray | None
+    wrench_age_s: float | None = None
 
 
 class InputSynchroniser:
@@ -61,7 +71,14 @@ class InputSynchroniser:
         params: SafetyParams,
         drop: Callable[[str, str], None],
         max_pending: int = MAX_PENDING,
+        wrench_delay_steps: int = 0,
     ) -> None:
+        """``wrench_delay_steps``: n, the sensor's transport delay (module docstring)."""
+        if isinstance(wrench_delay_steps, bool) or not 0 <= wrench_delay_steps < max_pending:
+            raise ValueError(
+                f'wrench_delay_steps: expected an integer 0..{max_pending - 1}, got {wrench_delay_steps!r}'
+            )
+        self.wrench_delay_steps = wrench_delay_steps
         self.period = period
         self.period_ns = period_ns(period)
         self.realtime = realtime
@@ -75,7 +92,11 @@ class InputSynchroniser:
         self._leader: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         self._leader_acc: dict[int, np.ndarray] = {}
         self._follower: dict[int, tuple[np.ndarray, np.ndarray]] = {}
-        self._wrench: dict[int, np.ndarray] = {}
+        # step -> (the stamp's step, the reading); steps 0..n-1: the delay line's zeros, stamped t_{k-n}
+        self._wrench: dict[int, tuple[int, np.ndarray]] = {
+            j: (j - wrench_delay_steps, np.zeros(6)) for j in range(wrench_delay_steps)
+        }
+        self._prefilled = set(range(wrench_delay_steps))  # never counted as unsynchronised when forgotten
         self._previous_leader: tuple[int, np.ndarray] | None = None
         # newest accepted sample per input: its step and the monotonic arrival time [ns]
         self._latest: dict[str, tuple[int, int] | None] = dict.fromkeys(INPUTS)
@@ -122,11 +143,12 @@ class InputSynchroniser:
         return recovered
 
     def add_wrench(self, k: int, wrench: np.ndarray, now_ns: int) -> None:
-        """The wrist sensor's reading t_k (sensor frame)."""
-        self._check_order(k, 'wrench', 'wrench', now_ns)
-        self._reference.observe(k, now_ns)
-        self._store(self._wrench, k, wrench, 'wrench')
-        self._mark('wrench', k, now_ns)
+        """The wrist sensor's reading stamped t_k (sensor frame): step k + n's (n the delay)."""
+        step = k + self.wrench_delay_steps
+        self._check_order(step, 'wrench', 'wrench', now_ns)
+        self._reference.observe(step, now_ns)
+        self._store(self._wrench, step, (k, wrench), 'wrench')
+        self._mark('wrench', step, now_ns)
 
     def _check_order(self, k: int, what: str, alive: str, now_ns: int, leader: bool = False) -> None:
         """``stamp_future`` / ``stamp_backwards``. A sample that is only late still proves its input alive
@@ -153,7 +175,14 @@ class InputSynchroniser:
         if len(buffer) > self.max_pending:
             oldest = min(buffer)
             del buffer[oldest]
-            self._drop('unsynchronised', f'{what} for step {oldest} never synchronised (buffer full)')
+            self._forget(oldest, buffer, f'{what} for step {oldest} never synchronised (buffer full)')
+
+    def _forget(self, j: int, buffer: dict, detail: str) -> None:
+        """Count a sample removed unused (``unsynchronised``), except the pre-filled zero wrenches."""
+        if buffer is self._wrench and j in self._prefilled:
+            self._prefilled.discard(j)
+            return
+        self._drop('unsynchronised', detail)
 
     def _mark(self, name: str, k: int, now_ns: int) -> None:
         latest = self._latest[name]
@@ -194,9 +223,13 @@ class InputSynchroniser:
         return None if latest is None else latest[0]
 
     def age(self, name: str, k: int) -> float:
-        """t_k minus the stamp of the newest sample of input ``name`` [s] (NaN before the first)."""
+        """t_k minus the stamp of the newest sample of input ``name`` [s] (NaN before the first; the wrench's
+        includes the delay n T, its pre-filled zeros are no samples)."""
         latest = self._latest[name]
-        return math.nan if latest is None else (k - latest[0]) * self.period
+        if latest is None:
+            return math.nan
+        delay = self.wrench_delay_steps if name == 'wrench' else 0
+        return (k - latest[0] + delay) * self.period
 
     # --- pairing -----------------------------------------------------------------------------
     def next_step(self, now_ns: int) -> StepInputs | None:
@@ -208,14 +241,14 @@ class InputSynchroniser:
     def _pending(self) -> list[int]:
         return sorted(k for k in self._follower if k > self.last_k)
 
-    def _realtime_choice(self, now_ns: int) -> tuple[int, int | None, np.ndarray | None] | None:
+    def _realtime_choice(self, now_ns: int) -> tuple[int, int | None, tuple[int, np.ndarray] | None] | None:
         pending = self._pending()
         if not pending:
             return None
         paired = [k for k in pending if k in self._wrench]
         if paired:
             k = paired[-1]
-            wrench: np.ndarray | None = self._wrench[k]
+            wrench: tuple[int, np.ndarray] | None = self._wrench[k]
         elif self.stale('wrench', now_ns, pending[-1]):
             k, wrench = pending[-1], None
         else:
@@ -227,7 +260,7 @@ class InputSynchroniser:
             return k, max(complete), wrench
         return None  # the first leader sample is not here yet (and not overdue)
 
-    def _lockstep_choice(self, now_ns: int) -> tuple[int, int | None, np.ndarray | None] | None:
+    def _lockstep_choice(self, now_ns: int) -> tuple[int, int | None, tuple[int, np.ndarray] | None] | None:
         while pending := self._pending():
             k = pending[0]
             has_leader = k in self._leader and k in self._leader_acc
@@ -244,7 +277,7 @@ class InputSynchroniser:
             return k, k if has_leader else None, self._wrench.get(k)
         return None
 
-    def _take(self, k: int, kl: int | None, wrench: np.ndarray | None) -> StepInputs:
+    def _take(self, k: int, kl: int | None, stamped_wrench: tuple[int, np.ndarray] | None) -> StepInputs:
         q, qd = self._follower[k]
         leader = None
         if kl is not None:
@@ -253,7 +286,10 @@ class InputSynchroniser:
             self.last_leader_k = kl
         self.last_k = k
         self._purge(k, kl)
-        return StepInputs(k, q, qd, leader, wrench)
+        if stamped_wrench is None:
+            return StepInputs(k, q, qd, leader, None)
+        stamp_k, wrench = stamped_wrench
+        return StepInputs(k, q, qd, leader, wrench, (k - stamp_k) * self.period)  # state stamp - wrench stamp
 
     def _abandon(self, k_new: int) -> None:
         for j in [j for j in self._follower if j < k_new]:
@@ -266,7 +302,7 @@ class InputSynchroniser:
         for buffer in (self._wrench, self._leader, self._leader_acc):
             for j in [j for j in buffer if j < k_new]:
                 del buffer[j]
-                self._drop('unsynchronised', f'input for step {j} abandoned (step {k_new} is newer)')
+                self._forget(j, buffer, f'input for step {j} abandoned (step {k_new} is newer)')
 
     def _purge(self, k: int, kl: int | None) -> None:
         """Forget the inputs at or before the computed step; unused ones count as dropped.
@@ -274,10 +310,12 @@ class InputSynchroniser:
         Realtime keeps the newest leader sample (it may serve the next follower step too) and does not
         count superseded leader samples: the two plants tick independently, so skipping one is normal.
         """
-        for buffer in (self._follower, self._wrench):
+        buffers: tuple[dict[int, Any], ...] = (self._follower, self._wrench)
+        for buffer in buffers:
             for j in [j for j in buffer if j <= k]:
                 if j != k:
-                    self._drop('unsynchronised', f'follower input for step {j} never synchronised (step {k} computed)')
+                    self._forget(j, buffer, f'follower input for step {j} never synchronised (step {k} computed)')
+                self._prefilled.discard(j)
                 del buffer[j]
         if kl is None:
             return

@@ -117,6 +117,7 @@ class _Step:
     force_desired: np.ndarray  # F_d the law gets: the caller's until a hold or limit replaces it
     wrench_ok: bool  # a wrench sample was given
     force_mode: bool  # the law uses F (every law but pure position mode)
+    wrench_age_s: float | None = None  # the wrench's age (state stamp - wrench stamp) [s], for observe_wrench_age
     flags: int = 0
     leader: LeaderMotion | None = None  # X_l, Ẋ_l, Ẍ_l the law gets
     leader_held: bool = False  # ``leader`` is the held pose (or None), not this step's sample
@@ -223,10 +224,12 @@ class SafeController:
         wrench: np.ndarray | None,
         force_desired: np.ndarray,
         override: bool = False,
+        wrench_age_s: float | None = None,
     ) -> StepOutput:
         """One control step. ``leader_state`` = (q_l, q̇_l, q̈_l) or None (stale), ``wrench`` = the
-        sensor reading (sensor frame) or None (stale), ``force_desired`` = F_d(t) (override applied)."""
-        s = _Step(force_desired, wrench is not None, self.config.controller != 'position')
+        sensor reading (sensor frame) or None (stale), ``force_desired`` = F_d(t) (override applied),
+        ``wrench_age_s`` = the reading's age [s], told to a law with ``observe_wrench_age`` before its compute."""
+        s = _Step(force_desired, wrench is not None, self.config.controller != 'position', wrench_age_s)
         self._leader_reference(s, leader_state, override)
         self._force_limit(s, wrench)
         self._fallback_plan(s, q)
@@ -353,8 +356,12 @@ class SafeController:
                 np.where(s_f, 0.0, leader.acceleration),
             )
             return self._compute(self._law('position', s.damping), q, qd, reference, np.zeros(6), s.force_desired)
+        law = self._law(self.config.controller, s.damping)
+        observe_age = getattr(law, 'observe_wrench_age', None)
+        if observe_age is not None and s.wrench_age_s is not None and s.wrench_ok:
+            observe_age(s.wrench_age_s)  # as the headless loop, right before the compute
         return self._compute(
-            self._law(self.config.controller, s.damping),
+            law,
             q,
             qd,
             leader,

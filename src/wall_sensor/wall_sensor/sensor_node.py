@@ -8,7 +8,9 @@ Parameters (read-only, validated at start-up; unknown ones are refused)
     ``joint_name_prefix``       expected joint names ``<prefix>1..6``; '' (default) = '<namespace>_joint_'
                                 ('follower_joint_' at the root namespace)
     ``delay_steps`` (integer)   transport delay n of the readings, 0..50 steps; -1 (default) = the scenario's
-                                ``sensor.delay_steps``
+                                ``sensor.delay_steps``. The follower pairs the reading stamped t_{k-n} with
+                                step k by its own ``sensor_delay_steps`` (same default): set both to the
+                                same value (a graph run leaves both at the scenario's)
 
 Two modes, by the scenario's ``plant.engine`` (specified in :mod:`hybrid_common.graph`)
     ``builtin``  the sensor *computes* the reading: from each follower state (``joint_states``) and the
@@ -120,7 +122,8 @@ class WallSensorNode(CountsDrops, FlushesLoopTiming, Node):
             'delay_steps',
             SCENARIO_DELAY,
             f"Transport delay of the readings [control steps], 0..{MAX_DELAY_STEPS}; {SCENARIO_DELAY} = the scenario's "
-            'sensor.delay_steps. A delayed reading is stamped with its measurement time',
+            "sensor.delay_steps. A delayed reading is stamped with its measurement time. The follower's "
+            'sensor_delay_steps must be the same',
             value_range=(SCENARIO_DELAY, MAX_DELAY_STEPS),
         )
         scenario_file, clock_mode, prefix, arm = declare_graph_node(self, 'follower')

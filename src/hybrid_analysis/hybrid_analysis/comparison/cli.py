@@ -10,11 +10,16 @@ headless options and the source of the pure simulation/control modules. Re-runni
 simulates what changed. Writes <out>/comparison.md with tables and <out>/img/*.png (default
 out: report/). Progress goes to stderr as plain text.
 
+Columns: the laws, and parallel_selected = parallel with its force PI on S_f only (parallel itself is
+the textbook form, no selection matrix).
+
 Cases (all on the default scenario circle_step unless named; wall 'sd' = spring_damper, d = 50 N s/m):
-the nominal scenarios const_step, circle_step, circle_sine; wall stiffness 1e3/1e4/1e5 N/m (sd);
+the nominal scenarios const_step, circle_step, circle_sine; wall stiffness 1e3/1e4/1e5/1e6 N/m (sd),
+each with the force measurement 0, 1 and 2 periods old (sensor.delay_steps);
 wall position error +-0.5 % and +-5 mm (sd, k = 1e4; + = wall farther than the leader's reference);
 F/T noise sigma 0.1 and 1 N on the force channels, without and with the sensor's 20 Hz low-pass;
-controller model link masses +-10 % (plant unchanged); leader acceleration estimated by backward
+controller model link masses +-10 % and +-20 % (plant unchanged); a 1 kg tool on the sensor (centre of
+mass 0.1 m along the sensor's y) with a 2 N / 0.2 N m bias; leader acceleration estimated by backward
 difference instead of measured; wall friction mu = 0.3 (sd); a leader lagging its own reference
 (leader gains / 4 and its own controller model 20 % light: with an exact model and acceleration
 feed-forward a computed-torque leader would track perfectly whatever its gains).
@@ -36,7 +41,7 @@ from typing import Any
 from hybrid_follower.controller_params import controllers_file
 from hybrid_follower.hybrid import ALL_CONTROLLERS
 
-from hybrid_analysis.comparison.cases import CASES, CONTROLLER_ORDER, QUICK_CASES, QUICK_DURATION_S, Case
+from hybrid_analysis.comparison.cases import CASES, CONTROLLER_ORDER, QUICK_CASES, QUICK_DURATION_S, VARIANTS, Case
 from hybrid_analysis.comparison.report import write_report
 from hybrid_analysis.comparison.runner import run_matrix
 
@@ -71,7 +76,13 @@ def parse_args(argv: list[str] | None, root: Path) -> argparse.Namespace:
         default=root / 'runs' / 'compare_cache',
         help='per-run JSON cache folder (default: runs/compare_cache/)',
     )
-    p.add_argument('--jobs', type=int, default=1, help='parallel worker processes for headless runs (default 1)')
+    p.add_argument(
+        '--jobs',
+        type=int,
+        default=1,
+        help='worker processes for headless runs: 1 (default) runs in this process, N > 1 on a local Dask cluster',
+    )
+    p.add_argument('--address', default=None, help='run headless cases on the Dask scheduler at this address')
     p.add_argument('--force', action='store_true', help='ignore the cache and re-run everything')
     p.add_argument('--list', action='store_true', help='list cases and controllers and exit')
     return p.parse_args(argv)
@@ -82,7 +93,7 @@ def _select(args: argparse.Namespace) -> tuple[list[str], list[Case]] | str:
     controllers = list(CONTROLLER_ORDER)
     if args.controllers:
         controllers = [c.strip() for c in args.controllers.split(',') if c.strip()]
-        bad = [c for c in controllers if c not in ALL_CONTROLLERS]
+        bad = [c for c in controllers if c not in ALL_CONTROLLERS and c not in VARIANTS]
         if bad:
             return f'unknown controller {bad[0]!r} (choose from {", ".join(CONTROLLER_ORDER)})'
     names = [c.name for c in CASES]
@@ -134,7 +145,8 @@ def main(argv: list[str] | None = None, root: Path | None = None) -> int:
         f'({args.mode}); cache {args.cache}; gains {controllers_file()}',
         file=sys.stderr,
     )
-    records = run_matrix(cases, controllers, duration, args.mode, args.cache, max(1, args.jobs), args.force)
+    jobs = max(1, args.jobs)
+    records = run_matrix(cases, controllers, duration, args.mode, args.cache, jobs, args.force, args.address)
     out = args.out or (root / 'runs' / 'compare-quick' if args.quick else root / 'report')
     report = write_report(records, cases, controllers, out, raw, args.quick, duration, args.mode)
     summary = _write_summary(records, args.cache, args.quick)

@@ -17,9 +17,12 @@ from arm_sim.model import ArmModel
 from hybrid_bringup.scenario import load_scenario
 from hybrid_follower.controller_params import controller_parameters, tuning_inputs, tuning_rule, wall_stiffness_at
 
-from hybrid_analysis.comparison.cases import CASES, LPF_HZ, case_scenario
+from hybrid_analysis.comparison.cases import CASES, LPF_HZ, case_scenario, law_of
 from hybrid_analysis.stability.model import THESIS_KFD, THESIS_KFP, plant_discretisation
 from hybrid_analysis.stability.wall import DEFAULT_DAMPING
+
+MODELLED_LAWS = ('hybrid_thesis', 'yoshikawa', 'raibert_craig', 'parallel', 'impedance', 'admittance')
+"""The laws :func:`normal_axis_command` models (the margin table shows – for any other)."""
 
 INTEGRAL_LAWS = ('yoshikawa', 'raibert_craig', 'parallel')
 """The laws with a force integrator (its state z enters their normal-axis loop)."""
@@ -42,9 +45,10 @@ def normal_axis_command(
 ) -> float:
     """The law's held normal-axis acceleration command u_k at penetration y, velocity v, filtered force f and
     force integral z (the part through the controller's inverse dynamics scaled by s = M_hat / M; the
-    measured-force cancellation J^T F gives + w f where a law has it; admittance = impedance here, ideal
-    inner loop)."""
+    measured-force cancellation J^T F gives + w f where a law has it; admittance with ``inner_loop: ideal``
+    = impedance; its joint servo has its own states: :func:`normal_axis_spectral_radius`)."""
     n = 1
+    law = law_of(law)
     if law == 'hybrid_thesis':
         return -w * THESIS_KFP * f - s * THESIS_KFD * v + w * f  # Table A.3 K_fp, K_fd on y (4.32)
     if law == 'yoshikawa':
@@ -77,29 +81,39 @@ def normal_axis_spectral_radius(
     :func:`normal_axis_command`.
     """
     phi, gamma = plant_discretisation(w, k, d, period)
+    servo = law_of(law) == 'admittance' and p.get('inner_loop') == 'joint_pd'
 
     def step(x: np.ndarray) -> np.ndarray:
-        y, v, f_prev, z = x
+        y, v, f_prev, z, off, off_v = x
         f = f_prev + alpha * (k * y + d * v - f_prev)
         z_next = z - period * f
-        u = normal_axis_command(law, p, w, model_scale, y, v, f, z_next)
+        if servo:  # admittance filter (Δ, Δ̇) driven by -f, joint PD + Δ̈ feed-forward through M_c (no J^T F)
+            acc = (-f - p['D_a'][1] * off_v - p['K_a'][1] * off) / p['M_a'][1]
+            om, ze = p['inner_omega'], p['inner_zeta']
+            u = model_scale * (acc + om * om * (off - y) + 2.0 * ze * om * (off_v - v))
+            off, off_v = off + period * off_v + 0.5 * period * period * acc, off_v + period * acc
+        else:
+            u = normal_axis_command(law, p, w, model_scale, y, v, f, z_next)
         state = phi @ np.array([y, v]) + gamma * u
-        return np.array([state[0], state[1], f, z_next])
+        return np.array([state[0], state[1], f, z_next, off, off_v])
 
-    a = np.column_stack([step(e) for e in np.eye(4)])
-    keep = [0, 1, 2] + ([3] if law in INTEGRAL_LAWS else [])
+    a = np.column_stack([step(e) for e in np.eye(6)])
+    keep = [0, 1, 2] + ([3] if law_of(law) in INTEGRAL_LAWS else []) + ([4, 5] if servo else [])
     return float(max(abs(np.linalg.eigvals(a[np.ix_(keep, keep)]))))
 
 
-def _equilibrium_force(law: str, f_d: float, params: dict[str, dict[str, Any]], wall: WallConfig) -> float:
-    """Impedance/admittance press harder: F = F_d + K (y_l - y) with y_l on the wall plane, y_l - y = ρ(F)."""
-    if law not in ('impedance', 'admittance'):
+def _equilibrium_force(law: str, f_d: float, params: dict[str, dict[str, Any]], wall: WallConfig, w: float) -> float:
+    """Impedance/admittance press harder: F = F_d + K (y_l - y) with y_l on the wall plane, y_l - y = ρ(F)
+    (the admittance's joint servo yields c F more, c = w / ω²: F = F_d + K (ρ(F) - c F))."""
+    if law_of(law) not in ('impedance', 'admittance'):
         return f_d
-    kk = params[law]['K_d' if law == 'impedance' else 'K_a'][1]
-    lo, hi = f_d, f_d + kk * wall.rho0
+    p = params[law]
+    kk = p['K_d' if law_of(law) == 'impedance' else 'K_a'][1]
+    c = w / p['inner_omega'] ** 2 if p.get('inner_loop') == 'joint_pd' else 0.0
+    lo, hi = 0.0, f_d + kk * wall.rho0
     for _ in range(100):
         mid = 0.5 * (lo + hi)
-        lo, hi = (mid, hi) if mid < f_d + kk * wall_stiffness_at(wall, mid)[0] else (lo, mid)
+        lo, hi = (mid, hi) if mid < f_d + kk * (wall_stiffness_at(wall, mid)[0] - c * mid) else (lo, mid)
     return 0.5 * (lo + hi)
 
 
@@ -111,6 +125,11 @@ def _tuning_point() -> tuple[float, float, WallConfig]:
         ArmModel(sc.robot), sc, np.array(tune['contact_pose_guess'], dtype=float), float(tune['integral_fraction'])
     )
     return rule['w'], sc.control_period, sc.wall
+
+
+def tuning_point_mobility() -> float:
+    """w = e_n^T J_a M^-1 J^T e_n at the tuning pose of config/controllers.yaml's rule [1/kg]."""
+    return _tuning_point()[0]
 
 
 def margin_table(controllers: list[str]) -> list[str]:
@@ -133,8 +152,11 @@ def margin_table(controllers: list[str]) -> list[str]:
     for label, k_sd, f_d, scale, alph in MARGIN_ROWS:
         cells = []
         for law in laws:
+            if law_of(law) not in MODELLED_LAWS:
+                cells.append('–')  # no linear model of this law here (its own analysis: docs/stability.md)
+                continue
             if k_sd is None:
-                k, d = wall_stiffness_at(wall, _equilibrium_force(law, f_d, params, wall))[1], 0.0
+                k, d = wall_stiffness_at(wall, _equilibrium_force(law, f_d, params, wall, w))[1], 0.0
             else:
                 k, d = k_sd, DEFAULT_DAMPING
             r = normal_axis_spectral_radius(law, params[law], w, k, d, period, scale, alpha if alph is None else alph)

@@ -1,6 +1,10 @@
 """The comparison's figures of merit of one run: :func:`hybrid_analysis.analysis.compute_metrics` plus
 the normal-force error, first-contact overshoot and settling, tangential synchronisation, leader lag,
 contact loss and the stability verdict (definitions in the generated report's preamble).
+
+The normal force is taken twice: as *measured* (the reading the law used, converted to the world frame:
+noise, bias, tool weight, filter and delay included) and as *true* (the wall model's contact force at the
+recorded plant state, :func:`true_contact_forces`). The targets of issue 14 are judged on the true force.
 """
 
 from __future__ import annotations
@@ -9,6 +13,8 @@ import math
 from typing import Any
 
 import numpy as np
+from arm_sim.contact import Wall
+from arm_sim.model import ArmModel
 from hybrid_bringup.scenario import Scenario
 
 from hybrid_analysis.analysis import (
@@ -31,11 +37,17 @@ CONTACT_FRACTION_OF_FD = 0.1
 CONTACT_LOSS_FORCE_N = 0.1
 """Out of contact for ``contact_loss_fraction``: F_n below this while F_d > 0 [N]."""
 
+CONTACT_LOSS_MAX = 0.01
+"""*Converging* allows at most this share of the settled samples after first contact out of contact (no bouncing)."""
+
 STABLE_MAX_TANGENTIAL_M = 0.05
 """A stable run keeps its tangential error against the leader below this after settling [m]."""
 
 STABLE_MAX_FORCE_N = 500.0
 """A stable run keeps |F_n| below this after settling [N]."""
+
+CONVERGED_WINDOW_S = 2.0
+"""*Converging*: the true normal-force error stays within ±FORCE_BAND·F_d over the run's last 2 s [s]."""
 
 BASE_KEYS = (
     'first_contact_time_s',
@@ -71,6 +83,59 @@ def _normal_force_errors(
     }
 
 
+def true_contact_forces(ts: np.ndarray, scenario: Scenario) -> np.ndarray:
+    """The contact force F_n the wall applies at each recorded plant state (q_k, q̇_k), along the wall normal:
+    what the sensor would read without noise, bias, tool, filter or delay (builtin wall model)."""
+    model = ArmModel(scenario.robot)
+    data = model.new_data()
+    wall = Wall(scenario.wall)
+    n = int(np.argmax(np.abs(scenario.wall.normal)))
+    nj = model.n_joints
+    q0 = 1  # columns: t, q (nj), qd (nj), ...
+    out = np.empty(len(ts))
+    for k, row in enumerate(ts):
+        q, qd = row[q0 : q0 + nj], row[q0 + nj : q0 + 2 * nj]
+        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(qd))):
+            out[k] = np.nan
+            continue
+        p, v = model.flange_point_state(data, q, qd)
+        out[k] = wall.wrench(p, v)[n]
+    return out
+
+
+def _peak_ratio(t: np.ndarray, f_true: np.ndarray, f_dn: np.ndarray, scenario: Scenario) -> float | None:
+    """Largest true F_n within IMPACT_WINDOW_S of first contact and of every later step of F_d, over the
+    F_d reached at the end of that window (the targets' "first-contact and step peak / F_d")."""
+    positive = f_dn > 0
+    touch = positive & (f_true >= CONTACT_FRACTION_OF_FD * np.where(positive, f_dn, 1.0))
+    if not touch.any():
+        return None
+    t0 = t[int(np.argmax(touch))]
+    starts = [t0] + [s for s in scenario.follower.force_reference.step_times if s > t0]
+    ratios = []
+    for s in starts:
+        window = (t >= s - SAMPLE_TIME_TOLERANCE_S) & (t <= s + IMPACT_WINDOW_S)
+        if window.any() and f_dn[window][-1] > 0:
+            ratios.append(float(np.max(f_true[window]) / f_dn[window][-1]))
+    return max(ratios) if ratios else None
+
+
+def _true_force_figures(
+    t: np.ndarray, f_true: np.ndarray, f_dn: np.ndarray, late: np.ndarray, scenario: Scenario
+) -> dict[str, Any]:
+    """RMS of F_d - F_true (the same samples as the measured figure), the peak ratio and convergence."""
+    keep = late & outside_step_transients(t, scenario.follower.force_reference.step_times)
+    err = (f_dn - f_true)[keep]
+    end = t >= t[-1] - CONVERGED_WINDOW_S
+    tail = np.abs(f_dn - f_true)[end]
+    bound = FORCE_BAND * np.abs(f_dn[end])
+    return {
+        'true_normal_force_rms_error_N': _rms(err) if np.all(np.isfinite(err)) else None,
+        'peak_force_ratio': _peak_ratio(t, f_true, f_dn, scenario),
+        'converged': bool(np.all(np.isfinite(tail)) and np.all(tail <= bound)),
+    }
+
+
 def _synchronisation(ts: np.ndarray, scenario: Scenario, late: np.ndarray) -> dict[str, float | None]:
     """Tangential and orientation errors against the leader's measured pose; the leader's own lag."""
     t = ts[:, COL['t']]
@@ -80,7 +145,10 @@ def _synchronisation(ts: np.ndarray, scenario: Scenario, late: np.ndarray) -> di
     tan_norm = np.linalg.norm(tan, axis=1)
     # leader lag: the leader's measured pose against its own desired trajectory (tangential axes)
     xd = np.array([scenario.leader.trajectory.sample(float(tk))[0][:3] for tk in t])
+    n, _ = _axes(scenario)
+    y = ts[late, COL['x'] + n]
     return {
+        'normal_position_range_m': float(np.ptp(y)) if y.size else None,
         'tangential_sync_rms_m': _rms(tan[late]),
         'tangential_sync_max_m': float(tan_norm[late].max()) if late.any() else None,
         'orientation_rms_rad': _rms(err[late][:, 3:]),
@@ -148,11 +216,15 @@ def comparison_metrics(ts: np.ndarray, scenario: Scenario) -> dict[str, Any]:
     out.update(_normal_force_errors(t, f_n, f_dn, late, scenario))
     out.update(_synchronisation(ts, scenario, late))
     out.update(_first_contact_response(t, f_n, f_dn, scenario))
-    positive = f_dn > 0
-    out['contact_loss_fraction'] = (
-        float(np.mean(f_n[late & positive] < CONTACT_LOSS_FORCE_N)) if (late & positive).any() else None
-    )
+    # bouncing is judged once the tool has touched: a law that approaches slowly (hybrid_robust's guarded
+    # approach) and first touches after t = 5 s is not out of contact before it arrives
+    touched = out['first_contact_time_s']
+    judged = late & (f_dn > 0) & (t >= (touched if touched is not None else np.inf))
+    out['contact_loss_fraction'] = float(np.mean(f_n[judged] < CONTACT_LOSS_FORCE_N)) if judged.any() else None
     out.update(_verdict(ts, f_n, late, out['tangential_sync_max_m']))
+    out.update(_true_force_figures(t, true_contact_forces(ts, scenario), f_dn, late, scenario))
+    loss = out['contact_loss_fraction']
+    out['converging'] = bool(out['stable'] and out['converged'] and (loss is None or loss <= CONTACT_LOSS_MAX))
     return out
 
 

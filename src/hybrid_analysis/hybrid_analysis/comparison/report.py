@@ -4,19 +4,22 @@ cases, the leader-lag note, the margin table, the figures and the list of unstab
 from __future__ import annotations
 
 import math
+import re
 from pathlib import Path
 from typing import Any
 
 from hybrid_analysis.analysis import IMPACT_WINDOW_S, SETTLING_TIME_S, STEP_EXCLUSION_S
 from hybrid_analysis.comparison.cases import Case
-from hybrid_analysis.comparison.margins import margin_table
+from hybrid_analysis.comparison.margins import margin_table, tuning_point_mobility
 from hybrid_analysis.comparison.metrics import (
     CONTACT_FRACTION_OF_FD,
     FORCE_BAND,
     STABLE_MAX_FORCE_N,
     STABLE_MAX_TANGENTIAL_M,
 )
+from hybrid_analysis.comparison.observations import observations
 from hybrid_analysis.comparison.plots import plot_comparison
+from hybrid_analysis.comparison.targets import target_table
 
 CONTACT_LOSS_MARK = 0.01
 """↯ marks a bounded run out of contact more than 1 % of the time after settling (bouncing on the wall)."""
@@ -26,7 +29,9 @@ Records = dict[tuple[str, str], dict[str, Any]]
 _S = f'{SETTLING_TIME_S:g} s'
 
 MATRIX_TABLES = (
-    (f'Normal-force RMS error [N] (t ≥ {_S})', 'normal_force_rms_error_N', 1.0),
+    (f'Normal-force RMS error [N] (t ≥ {_S}), measured force', 'normal_force_rms_error_N', 1.0),
+    (f'Normal-force RMS error [N] (t ≥ {_S}), true contact force', 'true_normal_force_rms_error_N', 1.0),
+    ('First-contact and step peak / F_d (true force)', 'peak_force_ratio', 1.0),
     (f'Tangential synchronization RMS error against the leader [mm] (t ≥ {_S})', 'tangential_sync_rms_m', 1e3),
     ('First-contact overshoot [% of F_d]', 'first_contact_overshoot_pct', 1.0),
 )
@@ -86,8 +91,16 @@ def _preamble(argv: list[str], quick: bool, duration: float | None, mode: str) -
         "tangential (x, z) error against the leader's *measured* pose; *orient*: RMS orientation error;",
         f'*stable*: finite, no divergence, tangential error < {STABLE_MAX_TANGENTIAL_M * 1e3:g} mm and',
         f'|F_y| < {STABLE_MAX_FORCE_N:g} N after {_S}. ✗ marks an unstable run (its number is shown when finite);',
-        f'↯ a bounded run that loses contact > {CONTACT_LOSS_MARK * 100:g} % of the time after {_S} (a limit cycle:',
-        'bouncing on the wall); *loss*: that share of time.',
+        f'↯ a bounded run that loses contact > {CONTACT_LOSS_MARK * 100:g} % of the time after {_S} and',
+        'after its first contact (a limit cycle: bouncing on the wall); *loss*: that share of time.',
+        '*measured* force: the reading the law used (noise, bias, tool weight, filter, delay included), in the '
+        'world frame;',
+        '*true* force: the wall model at the recorded plant state (what a perfect sensor would read).',
+        'Columns: `parallel` is the textbook Chiaverini–Sciavicco law (force PI on the whole force vector, no '
+        'selection matrix);',
+        '`parallel_selected` the same with its PI on the S_f axes only; `admittance` runs its own joint servo '
+        '(differential IK + joint PD),',
+        'not the ideal inverse-dynamics inner loop.',
         '',
     ]
 
@@ -175,6 +188,14 @@ def _unstable_list(records: list[dict[str, Any]]) -> list[str]:
     return lines + ['']
 
 
+def _linked_images(report: Path) -> list[Path]:
+    """The ``img/*.png`` files an existing comparison report links (none if there is no report)."""
+    if not report.is_file():
+        return []
+    names = set(re.findall(r'\(img/([^()/\s]+\.png)\)', report.read_text(encoding='utf-8')))
+    return [report.parent / 'img' / name for name in sorted(names)]
+
+
 def write_report(
     records: list[dict[str, Any]],
     cases: list[Case],
@@ -185,14 +206,16 @@ def write_report(
     duration: float | None,
     mode: str,
 ) -> Path:
-    """Write ``out_dir/comparison.md`` and its figures (``out_dir/img/``, old PNGs removed); its path."""
+    """Write ``out_dir/comparison.md`` and its figures (``out_dir/img/``); its path. The figures the previous
+    comparison.md linked are removed first; other files in ``img/`` (the scenario report's) are left alone."""
     out_dir.mkdir(parents=True, exist_ok=True)
     img_dir = out_dir / 'img'
-    for old in img_dir.glob('*.png') if img_dir.exists() else []:
-        old.unlink()
+    for old in _linked_images(out_dir / 'comparison.md'):
+        old.unlink(missing_ok=True)
     images = plot_comparison(records, controllers, img_dir, cases)
     by = {(r['case'], r['controller']): r for r in records}
     lines = _preamble(argv, quick, duration, mode)
+    lines += target_table(cases, controllers, by)
     nominal_cases = [c for c in cases if c.family == 'nominal'] or cases[:1]
     for case in nominal_cases:
         lines += _nominal_table(case, controllers, by)
@@ -200,6 +223,7 @@ def write_report(
     lines += _leader_lag_note(cases, controllers, by)
     if len(cases) > 2:
         lines += margin_table(controllers)
+        lines += observations(cases, by, tuning_point_mobility())
     for img in images:
         lines += [f'![{img}](img/{img})', '']
     lines += _unstable_list(records)
