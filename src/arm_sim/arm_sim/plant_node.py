@@ -76,14 +76,23 @@ Realtime (``clock_mode: realtime``)
     RK4 sub-steps as keep every sub-step within T / ``plant.substeps`` (the lockstep step length).
     Stamps are still k T from the plant's start. Commands older than the latest applied one, or
     stamped in the future, are dropped and counted.
-    Missed ticks: if the timer skipped ticks (a stalled process or machine), the next tick also
-    integrates the skipped periods with the torque being applied (counted in ``skipped_periods``),
-    so stamps stay on the wall-clock grid t_k = t_start + k T; the controllers see a step jump.
+    Missed ticks (a stalled process or machine; docs/stalls.md): the next tick integrates the missed
+    periods at once, each under what the plant would have applied live with no command arriving: up to
+    ``command_timeout_periods`` missed, exactly as live (the newest command, then the watchdog's hold);
+    more (a real stall), the newest command for at most ``CATCH_UP_COMMAND_PERIODS`` (2) periods after its
+    step, then the own hold below; the stamps stay on the wall-clock grid t_k = t_start + k T (the
+    controllers see a step jump).
+    Counted in ``stalls``, ``skipped_periods``, ``longest_stall_periods``.
     Command watchdog: if no new command has arrived for ``command_timeout_periods`` periods (the
-    controller died or its inputs went stale), the plant stops holding the last torque and applies
+    controller died, stalled or its inputs went stale), the plant stops holding the last torque and applies
     its own safe hold, ``arm_sim.hold.joint_hold_torque``: gravity/Coriolis compensation plus a
     mass-scaled joint spring-damper to the configuration where the hold began (a brake), counted in
-    ``held_periods``. The next command ends it. Lockstep never needs it (the plant waits).
+    ``held_periods``. The next command ends it; a command for a step more than ``command_timeout_periods``
+    behind the plant's (it answers a state the watchdog gave up on, e.g. queued through a stall) does not:
+    it is dropped (``stamp_backwards``). Lockstep never needs either (the plant waits).
+    pub ``/diagnostics`` (realtime only; :mod:`hybrid_common.node_status`): ``step``, ``holding``,
+    ``stalls``, ``skipped_periods``, ``longest_stall_periods``, ``held_periods``, ``dropped``,
+    ``dropped_<reason>``; name ``/<arm>/plant``, hardware_id ``<arm>/plant``, WARN while holding.
 
 Configuration: :func:`arm_sim.world.load_world` (robot, wall, plant, clock, initial states); this
 package depends on no controller package.
@@ -119,6 +128,7 @@ from hybrid_common.inputs import CountsDrops, DropCounter
 from hybrid_common.loop_timing import PLANT_FIELDS
 from hybrid_common.loop_timing_publisher import FlushesLoopTiming, LoopTimingPublisher
 from hybrid_common.node_runner import run_node
+from hybrid_common.node_status import NodeStatus
 from hybrid_common.parameters import declare, reject_unknown_parameters, require
 from hybrid_common.ros2_control import DEFAULT_EFFORT_CONTROLLER, DEFAULT_FT_BROADCASTER, INTERFACE_PROFILES
 from hybrid_common.stamps import step_index, step_stamp
@@ -131,14 +141,23 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from arm_sim.hold import joint_hold_torque
 from arm_sim.model import ArmModel
+from arm_sim.payload import payload_model
 from arm_sim.plant import make_plant
 from arm_sim.robot_config import graph_joint_names
 from arm_sim.ros2_control_io import Ros2ControlPlantIO
 from arm_sim.world import WorldSpec, initial_states, load_world
 
+CATCH_UP_COMMAND_PERIODS = 2
+"""In a catch-up after a stall, the newest command is held for periods at most this old, then the plant's own
+hold applies (docs/stalls.md). A command answers one state: live, the next state gives the controller the
+chance to correct it; in a catch-up no state goes out, and 10 periods open-loop under a computed-torque
+command made for one state diverged (every node stopped for 2 s, the thesis arm has no torque limits)."""
+
 
 class PlantNode(CountsDrops, FlushesLoopTiming, Ros2ControlPlantIO, Node):
     """Integrates one arm; lockstep on ``/clock`` or free-running on a wall-clock timer."""
+
+    _status: NodeStatus | None = None  # realtime: the counters on /diagnostics
 
     def __init__(self, scenario: WorldSpec | None = None, node_name: str = 'plant', **kwargs) -> None:
         """``scenario``: an already-loaded scenario (tests, embedding); otherwise from ``scenario_file``.
@@ -227,10 +246,12 @@ class PlantNode(CountsDrops, FlushesLoopTiming, Ros2ControlPlantIO, Node):
         return scenario_file, arm, prefix, clock_mode
 
     def _build_plant(self, scenario: WorldSpec) -> None:
-        """The arm (the follower's with the scenario's wall) in its initial state, and the step bookkeeping."""
+        """The arm (the follower's with the scenario's wall and ``sensor.tool``) in its initial state, and the step
+        bookkeeping."""
         follower_model = ArmModel(scenario.robot)
         leader_model = follower_model if scenario.leader_robot is scenario.robot else ArmModel(scenario.leader_robot)
-        model = leader_model if self.arm == 'leader' else follower_model
+        # the follower plant carries sensor.tool, as the headless loop's (the initial states are the arm's without it)
+        model = leader_model if self.arm == 'leader' else payload_model(follower_model, scenario.tool)
         self.model = model
         self.plant_substeps = scenario.plant.substeps
         self._hold_data = model.new_data()
@@ -247,6 +268,8 @@ class PlantNode(CountsDrops, FlushesLoopTiming, Ros2ControlPlantIO, Node):
         self._drops = DropCounter(self.get_logger())
         self.held_periods = 0  # realtime: periods under the plant's own hold (command watchdog)
         self.skipped_periods = 0  # realtime: periods integrated without a tick (the timer was stalled)
+        self.stalls = 0  # realtime: ticks that came a period or more late (each a catch-up)
+        self.longest_stall_periods = 0  # realtime: the most periods one catch-up integrated
         self._hold_reference: np.ndarray | None = None
         self._published_k = -1
         self._clock_k = -1  # latest step announced on /clock
@@ -268,6 +291,7 @@ class PlantNode(CountsDrops, FlushesLoopTiming, Ros2ControlPlantIO, Node):
             )
             self._timer: Timer | None = None
             self._timing = LoopTimingPublisher(self, PLANT_FIELDS, PLANT_LOOP_TIMING)
+            self._status = NodeStatus(self, PLANT, self._status_values)
             return
         self._state_msg = JointStateWriter(self.joint_names)  # reused messages (rclpy serializes on publish)
         self._full_msg = JointTrajectory()
@@ -297,6 +321,8 @@ class PlantNode(CountsDrops, FlushesLoopTiming, Ros2ControlPlantIO, Node):
         self._timing = (
             LoopTimingPublisher(self, PLANT_FIELDS, PLANT_LOOP_TIMING) if self.clock_mode == 'realtime' else None
         )
+        # realtime: the stall and watchdog counters on /diagnostics (lockstep never stalls: the plant waits)
+        self._status = NodeStatus(self, PLANT, self._status_values) if self.clock_mode == 'realtime' else None
 
     # --- lockstep -------------------------------------------------------------------------------
     def _on_clock(self, msg: Clock) -> None:
@@ -334,6 +360,15 @@ class PlantNode(CountsDrops, FlushesLoopTiming, Ros2ControlPlantIO, Node):
                     f'joint_command for step {k} out of order (latest {self._latest_command_k}, now {self.k})',
                 )
                 return
+            if self.command_timeout and self.k - k > self.command_timeout:
+                # late: it answers a state the watchdog has given up on (a stall upstream, or of this
+                # process with the command queued): the hold stays, as it would have live
+                self._drops(
+                    'stamp_backwards',
+                    f'joint_command for step {k} is stale: {self.k - k} periods old at step {self.k} '
+                    f'(command_timeout_periods {self.command_timeout})',
+                )
+                return
             self._accept_realtime_command(tau, k, arrived)
             return
         if k != self.k or self._published_k != self.k:
@@ -356,36 +391,19 @@ class PlantNode(CountsDrops, FlushesLoopTiming, Ros2ControlPlantIO, Node):
         if self._hold_reference is not None:
             self._hold_reference = None
             self.get_logger().info(f'command for step {k} arrived: own hold ended')
+            self._report()
 
     def _on_tick(self) -> None:
         wake_ns = time.monotonic_ns()
         offset = None
         if self._published_k >= 0:
-            held = self.plant.tau
-            new = self._latest_command
             offset = self._pending_offset
-            if self.command_timeout and self.k - self._latest_command_k > self.command_timeout:
-                self._own_hold()
-            elif new is None:
-                self.plant.step(held, self.period)
-            elif offset is None:
-                self.plant.step(new, self.period)  # no command for this step: keep holding the latest
-            else:
-                before = min(max(offset, 0.0), self.period)
-                if before > 0.0:
-                    self.plant.step(held, before, self._substeps_for(before))
-                if before < self.period:
-                    self.plant.step(new, self.period - before, self._substeps_for(self.period - before))
+            self._run_period(offset)
             self._pending_offset = None
             self.k += 1
-            # A stall (the process or the whole machine descheduled) makes the timer skip ticks; the
-            # physics does not stop meanwhile: integrate the skipped periods with the torque now
-            # applied, so the stamps stay on the wall-clock grid (t_k = k T after the start).
             due = (wake_ns - self._start_ns) // self._period_ns  # the grid step this tick belongs to
-            while self.k < due:
-                self.plant.step(self.plant.tau, self.period)
-                self.k += 1
-                self.skipped_periods += 1
+            if self.k < due:
+                self._catch_up(due - self.k)
         else:
             self._start_ns = wake_ns
         self._publish_state()
@@ -403,8 +421,86 @@ class PlantNode(CountsDrops, FlushesLoopTiming, Ros2ControlPlantIO, Node):
             self._timer.cancel()
             self.finished = True
             self.get_logger().info(f'realtime run done after {self.k} periods')
+            self._report()
+
+    def _run_period(self, offset: float | None, timeout: int | None = None) -> None:
+        """Period [t_k, t_k+1] under the commands as they arrived (``offset``: when the command for step k
+        came after state k was published, None if none did), or under the own hold once the newest
+        command is more than ``timeout`` periods old (default ``command_timeout_periods``)."""
+        held = self.plant.tau
+        new = self._latest_command
+        timeout = self.command_timeout if timeout is None else timeout
+        if self.command_timeout and self.k - self._latest_command_k > timeout:
+            self._own_hold()
+        elif new is None:
+            self.plant.step(held, self.period)
+        elif offset is None:
+            self.plant.step(new, self.period)  # no command for this step: keep holding the latest
+        else:
+            before = min(max(offset, 0.0), self.period)
+            if before > 0.0:
+                self.plant.step(held, before, self._substeps_for(before))
+            if before < self.period:
+                self.plant.step(new, self.period - before, self._substeps_for(self.period - before))
+
+    def _catch_up(self, missed: int) -> None:
+        """The timer missed ``missed`` ticks (this process or the machine stalled): the arm did not stop
+        meanwhile, so each missed period is integrated now, under what the plant would have applied live
+        with no command arriving. Up to ``command_timeout_periods`` missed periods (a scheduling hiccup)
+        exactly as live: the newest command while within the watchdog's timeout, then the own hold. A longer
+        stall: the newest command while at most :data:`CATCH_UP_COMMAND_PERIODS` old, then the own hold (no
+        state went out for these periods, so no command can come for them; the watchdog's grace is for a
+        late controller). The stamps stay on the wall-clock grid (t_k = k T after the start); the controllers
+        see a step jump. Counted in ``stalls``, ``skipped_periods``, ``longest_stall_periods``."""
+        self.stalls += 1
+        self.longest_stall_periods = max(self.longest_stall_periods, missed)
+        held_before = self.held_periods
+        # a short stall (a scheduling hiccup under load) runs as live; a long one holds the command briefly
+        grace = self.command_timeout
+        if missed > self.command_timeout:
+            grace = min(self.command_timeout, CATCH_UP_COMMAND_PERIODS)
+        for _ in range(missed):
+            self._run_period(None, grace)
+            self.k += 1
+        self.skipped_periods += missed
+        held = self.held_periods - held_before
+        self.get_logger().warning(
+            f'stall: {missed} periods missed before step {self.k}, integrated late '
+            f'({missed - held} under the newest command, {held} under the own hold)',
+            throttle_duration_sec=1.0,
+        )
+        self._report()
 
     # --- output ---------------------------------------------------------------------------------
+    def _report(self) -> None:
+        if self._status is not None:
+            self._status.update()
+
+    def _status_values(self) -> tuple[bool, str, list[tuple[str, str]]]:
+        """(degraded, message, counters) for /diagnostics (:mod:`hybrid_common.node_status`)."""
+        holding = self._hold_reference is not None
+        message = (
+            f'own hold: no command since step {self._latest_command_k}'
+            if holding
+            else f'{self.stalls} stalls, {self.skipped_periods} periods integrated late'
+        )
+        values = [
+            ('step', str(self.k)),
+            ('holding', str(holding).lower()),
+            ('stalls', str(self.stalls)),
+            ('skipped_periods', str(self.skipped_periods)),
+            ('longest_stall_periods', str(self.longest_stall_periods)),
+            ('held_periods', str(self.held_periods)),
+            ('dropped', str(self._drops.total)),
+        ]
+        values += [(f'dropped_{r}', str(n)) for r, n in self._drops.by_reason.items()]
+        return holding, message, values
+
+    def destroy_node(self) -> None:
+        if self._status is not None:
+            self._status.flush()  # the final counters reach the recorder
+        super().destroy_node()
+
     def _publish_state(self) -> None:
         if self.interface_profile == 'ros2_control':
             self._publish_ros2_control_state()
@@ -442,6 +538,7 @@ class PlantNode(CountsDrops, FlushesLoopTiming, Ros2ControlPlantIO, Node):
                 f'no command since step {self._latest_command_k} ({self.command_timeout} '
                 "periods): applying the plant's own hold until a command arrives"
             )
+            self._report()
         p.step(joint_hold_torque(self.model, self._hold_data, p.q, p.qd, self._hold_reference), self.period)
         self.held_periods += 1
 

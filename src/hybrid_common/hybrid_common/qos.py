@@ -103,10 +103,17 @@ def latest_only(profile: QoSProfile) -> QoSProfile:
 
     In realtime a controller must act on the newest state, never work through a backlog of stale
     ones (a queue of 10 would add up to 100 ms of delay after a hiccup). Depth does not affect QoS
-    compatibility, so these readers still match the graph's writers.
+    compatibility, so these readers still match the graph's writers. Best effort, for the same reason:
+    a reliable reader delivers in order, so one sample lost while its process was stopped (a full
+    receive queue) held back every newer one until the writer repaired it (measured: the plant got no
+    command for 0.5 s after a 2 s SIGSTOP, docs/stalls.md); a best-effort reader takes the newest at
+    once. A best-effort reader matches the graph's reliable writers.
     """
     return QoSProfile(
-        history=HistoryPolicy.KEEP_LAST, depth=1, reliability=profile.reliability, durability=profile.durability
+        history=HistoryPolicy.KEEP_LAST,
+        depth=1,
+        reliability=ReliabilityPolicy.BEST_EFFORT,
+        durability=profile.durability,
     )
 
 
