@@ -1,13 +1,16 @@
 #!/usr/bin/env python3
 """Benchmarks: cost of one control step, plant step, headless and graph real-time factors.
 
-  python scripts/bench.py [--quick] [--json FILE] [--no-graph] [--no-engines] [--realtime-seconds S]
+  python scripts/bench.py [--quick] [--json FILE] [--no-graph] [--no-engines] [--realtime-seconds S] [--domain-id N]
 
 Every timing is a median (and p99) over repeats, and every comparison is a ratio measured side
 by side in this same run (the machine is shared and noisy). No figure here is asserted by a test;
 ``--quick`` only shortens the runs (CI checks that the figures are produced and finite).
 The realtime runs (beside a machine-stall probe) are ``scripts/realtime_bench.py``; the plant engines
-(builtin, MuJoCo) per robot (thesis arm, UR5, Panda) ``scripts/engine_bench.py``.
+(builtin, MuJoCo) per robot (thesis arm, UR5, Panda) ``scripts/engine_bench.py``; the lockstep graph
+through separate processes and composed in one process, with their memory, ``scripts/graph_bench.py``.
+The closing table sets each figure beside its "before" (measured in this run where one exists: the
+plant's RK4 step as written before, the multi-process graph) and the target of issue 15.
 """
 
 from __future__ import annotations
@@ -17,7 +20,6 @@ import json
 import os
 import platform
 import sys
-import tempfile
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -28,10 +30,12 @@ os.environ.setdefault('MPLBACKEND', 'Agg')
 
 import numpy as np
 import pinocchio as pin
+from bench_targets import COMPOSED_REALTIME_FOLLOWERS, print_targets
 from engine_bench import bench_engines, print_engines
+from graph_bench import bench_lockstep_scaling, print_scaling
 from hybrid_bringup.headless import HeadlessSimulation
 from hybrid_bringup.scenario import Scenario, load_scenario
-from realtime_bench import bench_realtime_runs
+from realtime_bench import bench_realtime, bench_realtime_runs
 
 
 def interleaved_timing(
@@ -106,10 +110,17 @@ def bench_control(repeats: int) -> dict[str, object]:
     fns = _step_functions(st)
     results = interleaved_timing(fns, repeats)
     plant = interleaved_timing(
-        {'pinocchio_all_terms_us': fns['pinocchio_all_terms_us'], 'plant_step_us': _plant_step(st)},
+        {
+            'pinocchio_all_terms_us': fns['pinocchio_all_terms_us'],
+            'plant_step_us': _plant_step(st),
+            'reference_plant_step_us': _plant_step(st, reference=True),
+        },
         max(200, repeats // 5),
     )
     results['plant_step_us'], results['plant_step_ratio'] = plant['plant_step_us'], plant['plant_step_ratio']
+    results['reference_plant_step_us'] = plant['reference_plant_step_us']
+    results['reference_plant_step_ratio'] = plant['reference_plant_step_ratio']
+    results['plant_step_identical_to_reference'] = _plant_matches_reference(st)
     results['plant_substeps'] = st.sc.plant.substeps
     results['control_step_speedup'] = (
         results['reference_control_step_us']['median'] / results['control_step_us']['median']
@@ -182,15 +193,61 @@ def _step_functions(st: ContactState) -> dict[str, Callable[[], object]]:
     return fns
 
 
-def _plant_step(st: ContactState) -> Callable[[], None]:
-    """One follower plant step from ``st`` (the state reset before every call)."""
+def _plant_step(st: ContactState, reference: bool = False) -> Callable[[], None]:
+    """One follower plant step from ``st`` (the state reset before every call); ``reference``: the step as
+    written before issue 15 (:func:`reference_plant_step`)."""
     fp, q, qd, sc = st.sim.follower_plant, st.q, st.qd, st.sc
 
     def plant_step():
         fp.q, fp.qd = q.copy(), qd.copy()
-        fp.step(fp.tau, sc.control_period)
+        if reference:
+            fp.q, fp.qd = reference_plant_step(fp, fp.tau, sc.control_period)
+        else:
+            fp.step(fp.tau, sc.control_period)
 
     return plant_step
+
+
+def reference_plant_step(plant, tau: np.ndarray, period: float) -> tuple[np.ndarray, np.ndarray]:
+    """The builtin plant's RK4 step as it was written before issue 15 (the "before" of ``plant_step``): the
+    plant's public per-stage queries (contact wrench, J, ABA, each with its copies), q and q̇ apart.
+    The thesis arm has no joint limits, so none are enforced here."""
+    n = plant.config.substeps
+    h = period / n
+    q, qd = plant.q, plant.qd
+
+    def f(q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        wrench = plant.contact_wrench(q, qd)
+        t = tau - plant.arm.jacobian(plant.data, q).T @ wrench if wrench.any() else tau
+        return plant.arm.forward_dynamics(plant.data, q, qd, t)
+
+    for _ in range(n):
+        a1 = f(q, qd)
+        q2, v2 = q + 0.5 * h * qd, qd + 0.5 * h * a1
+        a2 = f(q2, v2)
+        q3, v3 = q + 0.5 * h * v2, qd + 0.5 * h * a2
+        a3 = f(q3, v3)
+        q4, v4 = q + h * v3, qd + h * a3
+        a4 = f(q4, v4)
+        q = q + (h / 6.0) * (qd + 2.0 * v2 + 2.0 * v3 + v4)
+        qd = qd + (h / 6.0) * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
+    return q, qd
+
+
+def _plant_matches_reference(st: ContactState, steps: int = 50) -> bool:
+    """The plant's step and :func:`reference_plant_step` give the same state, bit for bit, over ``steps`` steps."""
+    fp, period = st.sim.follower_plant, st.sc.control_period
+    fp.q, fp.qd = st.q.copy(), st.qd.copy()
+    q, qd = st.q.copy(), st.qd.copy()
+    for _ in range(steps):
+        fp.q, fp.qd = q, qd
+        ref = reference_plant_step(fp, fp.tau, period)
+        fp.q, fp.qd = q, qd
+        fp.step(fp.tau, period)
+        if not (np.array_equal(fp.q, ref[0]) and np.array_equal(fp.qd, ref[1])):
+            return False
+        q, qd = fp.q.copy(), fp.qd.copy()
+    return True
 
 
 def bench_headless(duration: float) -> dict[str, float]:
@@ -199,15 +256,6 @@ def bench_headless(duration: float) -> dict[str, float]:
     HeadlessSimulation(sc).run()
     wall = time.perf_counter() - t0
     return {'headless_rtf': duration / wall, 'headless_wall_s': wall, 'headless_sim_s': duration}
-
-
-def bench_graph(duration: float, followers: int) -> dict[str, float]:
-    from hybrid_analysis.pipeline import run_graph
-
-    sc = load_scenario('circle_step').with_duration(duration)
-    with tempfile.TemporaryDirectory() as tmp:
-        m = run_graph(sc, Path(tmp) / 'run', mode='lockstep', plots=False, followers=followers)
-    return {'lockstep_rtf': m['real_time_factor'], 'lockstep_wall_s': m['wall_time_s'], 'followers': followers}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -227,10 +275,18 @@ def main(argv: list[str] | None = None) -> int:
         out.update(bench_engines(2.0 if args.quick else 10.0, 60 if args.quick else 600, interleaved_timing))
     if not args.no_graph:
         out.update(bench_lockstep_scaling(args))
+        out.update(bench_lockstep_scaling(args, compose=True))
         seconds = 2.0 if args.quick else args.realtime_seconds
         if seconds > 0:
             out.update(bench_realtime_runs(args, seconds))
+            n = 1 if args.quick else COMPOSED_REALTIME_FOLLOWERS
+            out['composed_realtime'] = [bench_realtime(seconds, n, 0, compose=True, domain_id=args.domain_id)]
+    if not args.no_sweep:
+        from hybrid_analysis.sweep.bench import throughput_ratio
+
+        out['sweep'] = throughput_ratio(8 if args.quick else 48)
     print_table(out)
+    print_targets(out)
     if args.json:
         args.json.write_text(json.dumps(out, indent=2) + '\n')
     return 0
@@ -243,12 +299,21 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--json', type=Path, help='write all figures to this JSON file')
     p.add_argument('--no-graph', action='store_true', help='skip the multi-process graph measurements')
     p.add_argument('--no-engines', action='store_true', help='skip the builtin-vs-MuJoCo plant measurements per robot')
+    p.add_argument(
+        '--no-sweep', action='store_true', help='skip the sweep throughput (local Dask cluster of 1, then 2 workers)'
+    )
     p.add_argument('--followers', type=int, nargs='+', default=[1, 2, 4], help='follower counts for scaling')
     p.add_argument(
         '--realtime-seconds',
         type=float,
         default=60.0,
         help='length of each realtime run (default 60; --quick: 2; 0 skips realtime)',
+    )
+    p.add_argument(
+        '--domain-id',
+        type=int,
+        default=None,
+        help='ROS_DOMAIN_ID of the graph runs (default: derived from the process id, as run_all.py)',
     )
     p.add_argument(
         '--rt-priority',
@@ -258,25 +323,6 @@ def build_parser() -> argparse.ArgumentParser:
         'one-follower run at normal priority is made for comparison',
     )
     return p
-
-
-def bench_lockstep_scaling(args: argparse.Namespace) -> dict[str, object]:
-    """Lockstep graph runs per follower count; with several counts, the linear fit of wall time on followers."""
-    scaling = []
-    for n in [1] if args.quick else args.followers:
-        scaling.append(bench_graph(1.0 if args.quick else 20.0, n))
-    out: dict[str, object] = {'lockstep_rtf': scaling[0]['lockstep_rtf'], 'lockstep_scaling': scaling}
-    if len(scaling) > 1:
-        walls = np.array([s['lockstep_wall_s'] for s in scaling])
-        ns = np.array([s['followers'] for s in scaling])
-        slope, intercept = np.polyfit(ns, walls, 1)
-        fit = slope * ns + intercept
-        out['lockstep_wall_s_per_follower'] = float(slope)
-        out['lockstep_wall_s_intercept'] = float(intercept)
-        out['lockstep_wall_linear_fit_r2'] = float(
-            1.0 - np.sum((walls - fit) ** 2) / max(np.sum((walls - walls.mean()) ** 2), 1e-12)
-        )
-    return out
 
 
 def print_table(out: dict[str, object]) -> None:
@@ -296,16 +342,21 @@ def print_table(out: dict[str, object]) -> None:
         'lockstep_wall_s_per_follower',
         'lockstep_wall_s_intercept',
         'lockstep_wall_linear_fit_r2',
+        'composed_lockstep_rtf',
+        'composed_lockstep_wall_s_per_follower',
+        'composed_lockstep_wall_s_intercept',
+        'composed_lockstep_wall_linear_fit_r2',
         'realtime_latency_p50_ms_per_follower',
         'plant_substeps',
     ):
         if key in out:
             print(f'{key:32s} {out[key]:12.2f}')
     print_engines(out)
-    for s in out.get('lockstep_scaling', []):
-        print(f'lockstep followers={s["followers"]}: rtf {s["lockstep_rtf"]:.2f} (wall {s["lockstep_wall_s"]:.2f} s)')
-    for r in out.get('realtime', []):
+    print_scaling(out)
+    for r in [*out.get('realtime', []), *out.get('composed_realtime', [])]:
         head = f'realtime followers={r["followers"]} rt_priority={r["rt_priority"]}'
+        if r.get('composed'):
+            head += ' composed'
         if 'failed' in r:
             print(f'{head}: FAILED - {r["failed"]}')
             continue

@@ -24,9 +24,11 @@ REALTIME_SCENARIO = Path(__file__).resolve().parents[1] / 'config' / 'scenarios'
 
 def bench_realtime_runs(args: argparse.Namespace, seconds: float) -> dict[str, object]:
     """Realtime runs per follower count (plus one at normal priority); with several, latency's slope per follower."""
-    runs = [bench_realtime(seconds, n, args.rt_priority) for n in ([1] if args.quick else args.followers)]
+    domain = getattr(args, 'domain_id', None)
+    counts = [1] if args.quick else args.followers
+    runs = [bench_realtime(seconds, n, args.rt_priority, domain_id=domain) for n in counts]
     if args.rt_priority and not args.quick:
-        runs.append(bench_realtime(seconds, 1, 0))
+        runs.append(bench_realtime(seconds, 1, 0, domain_id=domain))
     out: dict[str, object] = {'realtime': runs}
     ok = [
         r
@@ -62,7 +64,9 @@ def missed_during_stalls(rows: dict, stalls: list[list[float]], period: float) -
     return count
 
 
-def bench_realtime(seconds: float, followers: int, rt_priority: int) -> dict[str, object]:
+def bench_realtime(
+    seconds: float, followers: int, rt_priority: int, compose: bool = False, domain_id: int | None = None
+) -> dict[str, object]:
     """Realtime graph on the wall clock: each node's period jitter, state -> command latency, missed
     cycles and late commands, as the nodes measured them (``hybrid_common.loop_timing``).
 
@@ -70,7 +74,8 @@ def bench_realtime(seconds: float, followers: int, rt_priority: int) -> dict[str
     machine-wide stalls; ``missed_in_machine_stalls`` counts the missed cycles that fall into one
     (nothing in the graph could have avoided them), and ``steal_ms`` is the CPU time the hypervisor
     took during the run. A run that fails (e.g. a plant diverging when latency destabilises the
-    contact) is reported as such with the reason, not as a crash of the benchmark.
+    contact) is reported as such with the reason, not as a crash of the benchmark. ``compose``: the
+    composed graph (every node in one process, ``run_all.py --compose``).
     """
     from hybrid_analysis.bag_analysis import BagAnalysisError, loop_timing_rows
     from hybrid_analysis.pipeline import run_graph
@@ -83,13 +88,21 @@ def bench_realtime(seconds: float, followers: int, rt_priority: int) -> dict[str
         probe = _start_stall_probe(seconds, probe_file, rt_priority)
         try:
             m = run_graph(
-                sc, Path(tmp) / 'run', mode='realtime', plots=False, followers=followers, rt_priority=rt_priority
+                sc,
+                Path(tmp) / 'run',
+                mode='realtime',
+                plots=False,
+                followers=followers,
+                rt_priority=rt_priority,
+                compose=compose,
+                domain_id=domain_id,
             )
             rows = loop_timing_rows(Path(tmp) / 'run' / 'bag')
         except (GraphRunError, BagAnalysisError) as exc:
             return {
                 'followers': followers,
                 'rt_priority': rt_priority,
+                'composed': compose,
                 'failed': str(exc).splitlines()[0],
                 'missed_cycles': -1,
                 'cycles': 0,
@@ -102,6 +115,7 @@ def bench_realtime(seconds: float, followers: int, rt_priority: int) -> dict[str
     return {
         'followers': followers,
         'rt_priority': rt_priority,
+        'composed': compose,
         'seconds': seconds,
         'steal_ms': (steal_seconds() - steal0) * 1e3,
         'force_error_rms_N': m['force_error_rms_N'],

@@ -3,6 +3,7 @@
 
   python scripts/run_all.py --scenario circle_step --mode headless
   python scripts/run_all.py --all --mode headless
+  python scripts/run_all.py --scenario circle_step --compose    # every node in one process
 
 Writes metrics.json, timeseries.csv, scenario.yaml and plots/ into runs/<scenario>-<timestamp>/
 (or --out DIR). Exit status 0 only when every requested run completed. Ctrl-C or SIGTERM during a graph
@@ -70,6 +71,12 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         "sensor and controller in namespaces follower_1..N (default 1: namespace 'follower')",
     )
     p.add_argument(
+        '--compose',
+        action='store_true',
+        help='graph modes: every node as its own node object in one process with one executor (ROS 2 '
+        'composition; same names, topics, parameters and bag) instead of one process per node',
+    )
+    p.add_argument(
         '--domain-id',
         type=int,
         default=None,
@@ -99,6 +106,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     args = p.parse_args(argv)
     if not 0 <= args.rt_priority <= 99:
         p.error(f'--rt-priority: expected 0..99, got {args.rt_priority}')
+    if args.compose and args.mode == 'headless':
+        p.error('--compose: needs a graph mode (lockstep or realtime); headless runs no nodes')
     if (args.markers or args.view) and args.mode == 'headless':
         p.error('--markers/--view: need a graph mode (lockstep or realtime); headless has no ROS graph to show')
     return args
@@ -141,6 +150,7 @@ def run_one(
     domain_id: int | None = None,
     rt_priority: int = 0,
     live: str = '',
+    compose: bool = False,
 ) -> dict:
     scenario = load_scenario(name)
     if duration is not None:
@@ -164,7 +174,14 @@ def run_one(
         raise ConfigError(f'--followers: expected an integer >= 1, got {followers}')
     if not live:
         return run_graph(
-            scenario, out_dir, mode=mode, plots=plots, followers=followers, domain_id=domain_id, rt_priority=rt_priority
+            scenario,
+            out_dir,
+            mode=mode,
+            plots=plots,
+            followers=followers,
+            domain_id=domain_id,
+            rt_priority=rt_priority,
+            compose=compose,
         )
     from hybrid_bringup.graph_runner import follower_namespaces
     from hybrid_bringup.live_view import live_view
@@ -182,6 +199,7 @@ def run_one(
             followers=followers,
             domain_id=int(env['ROS_DOMAIN_ID']),
             rt_priority=rt_priority,
+            compose=compose,
         )
 
 
@@ -209,6 +227,7 @@ def main(argv: list[str] | None = None) -> int:
                 args.domain_id,
                 args.rt_priority,
                 live,
+                args.compose,
             )
         except (ConfigError, UnreachablePoseError) as exc:
             print(f'error: {exc}', file=sys.stderr)

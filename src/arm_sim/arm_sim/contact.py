@@ -121,6 +121,15 @@ class Wall:
     def __init__(self, config: WallConfig) -> None:
         self.config = config
         self._n = np.asarray(config.normal, dtype=float)
+        axis = np.flatnonzero(self._n)
+        aligned = len(axis) == 1 and abs(float(self._n[axis[0]])) == 1.0
+        self.axis: int | None = int(axis[0]) if aligned else None
+        """The world axis the normal lies along (``normal`` = ±e_axis), else None. Then n·x is ±x[axis]
+        exactly (the other products are zeros), whatever order a dot product sums in."""
+        self.sign = float(self._n[axis[0]]) if aligned else 1.0
+        """n[axis] (±1) when :attr:`axis` is set."""
+        self.needs_velocity = config.model == 'spring_damper' or config.friction > 0.0
+        """The force depends on the flange velocity (damping, friction), not only on its position."""
 
     def penetration(self, position: np.ndarray) -> float:
         """δ = n·p - offset (> 0 inside the wall); the repulsive model's ρ is -δ."""
@@ -142,13 +151,37 @@ class Wall:
 
     def wrench(self, position: np.ndarray, velocity: np.ndarray) -> np.ndarray:
         """F (6): force applied by the flange to the wall, world frame, zero moment about the flange."""
-        out = np.zeros(6)
         fn = self.normal_force(position, velocity)
         if fn == 0.0:
-            return out
+            return np.zeros(6)
+        return self.wrench_of(fn, velocity)
+
+    def normal_force_in_range(self, position: np.ndarray, velocity: np.ndarray | None) -> float:
+        """:meth:`normal_force` where :meth:`in_range` holds, else 0 (a NaN position too, as ``in_range`` says):
+        the plant's per-stage query, the penetration computed once (n·p as ±p[axis] for an axis-aligned
+        wall: the same value). ``velocity`` may be None unless :attr:`needs_velocity`."""
+        c = self.config
+        axis = self.axis
+        n_p = self.sign * float(position[axis]) if axis is not None else float(self._n @ position)
+        delta = n_p - c.offset  # penetration
+        if c.model == 'repulsive':
+            if not -delta < c.rho0:
+                return 0.0
+            return repulsive_force(-delta, c.eta, c.rho0, c.rho_min)
+        if not delta > 0.0:
+            return 0.0
+        assert velocity is not None  # needs_velocity
+        n_v = self.sign * float(velocity[axis]) if axis is not None else float(self._n @ velocity)
+        return max(0.0, c.stiffness * delta + c.damping * n_v)
+
+    def wrench_of(self, fn: float, velocity: np.ndarray | None) -> np.ndarray:
+        """The wrench of normal force ``fn`` (> 0) and, with μ > 0, the tangential Coulomb friction
+        (``velocity`` may be None without friction)."""
+        out = np.zeros(6)
         out[:3] = fn * self._n
         mu = self.config.friction
         if mu > 0.0:
+            assert velocity is not None  # needs_velocity
             v_t = velocity - (self._n @ velocity) * self._n
             speed = float(np.linalg.norm(v_t))
             if speed > 0.0:

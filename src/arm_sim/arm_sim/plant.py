@@ -17,12 +17,13 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+import pinocchio as pin
 from hybrid_common.config import ConfigError, as_int, as_mapping, check_keys, choice
 from hybrid_common.validation import all_finite
 
 from arm_sim.contact import Wall, WallConfig
 from arm_sim.limits import LimitCounts, enforce_state_limits
-from arm_sim.model import ArmModel
+from arm_sim.model import LWA, ArmModel
 
 INTEGRATORS = ('rk4',)
 ENGINES = ('builtin', 'mujoco')
@@ -91,6 +92,10 @@ class ArmPlant:
     ) -> None:
         self.arm = model
         self.data = model.new_data()
+        self._pin_model = model.model  # the per-stage pinocchio calls of :meth:`_acceleration`
+        self._flange = model.flange_frame_id
+        self._n = model.n_joints
+        self._touching = False  # the last stage was in contact (which pass :meth:`_acceleration` starts with)
         self.wall = wall
         self.config = config
         n = model.n_joints
@@ -116,43 +121,82 @@ class ArmPlant:
 
     def acceleration(self, q: np.ndarray, qd: np.ndarray, tau: np.ndarray) -> np.ndarray:
         """q̈ from (2.3), M q̈ + C q̇ + g + J^T F = τ, with the contact wrench of this state."""
-        wrench = self.contact_wrench(q, qd)
-        if wrench.any():
-            tau = tau - self.arm.jacobian(self.data, q).T @ wrench
-        return self.arm.forward_dynamics(self.data, q, qd, tau)
+        return self._acceleration(q, qd, tau).copy()
+
+    def _acceleration(self, q: np.ndarray, qd: np.ndarray, tau: np.ndarray) -> np.ndarray:
+        """:meth:`acceleration`, as the view of this plant's pinocchio data that the next call overwrites.
+
+        The integrator's per-stage call (8 per control period), with the arithmetic of
+        :meth:`contact_wrench`, ``ArmModel.jacobian`` and ``ArmModel.forward_dynamics`` and less Python:
+        no copies (the flange state and J are used at once), the flange velocity only where the force
+        depends on it, J before the flange placement while the arm touches (one kinematics pass: J's
+        places the joints exactly as forward kinematics does), and for a frictionless axis-aligned wall
+        (F = ±f_n e_axis, moments zero) J^T F as the one row J[axis] f_n ±1: the other products of the
+        sum are zeros, so the value is the same whatever order the matrix product sums in (J finite)."""
+        model, data, fid = self._pin_model, self.data, self._flange
+        wall = self.wall
+        if wall is not None:
+            velocity = jac = None
+            if wall.needs_velocity:
+                pin.forwardKinematics(model, data, q, qd)
+                velocity = pin.getFrameVelocity(model, data, fid, LWA).linear
+            elif self._touching:  # in contact at the previous stage: J at once (its pass places the joints as FK)
+                jac = pin.computeFrameJacobian(model, data, q, fid, LWA)
+            else:
+                pin.forwardKinematics(model, data, q)  # the same placements as with q̇
+            position = pin.updateFramePlacement(model, data, fid).translation
+            fn = wall.normal_force_in_range(position, velocity)
+            self._touching = fn != 0.0
+            if fn != 0.0:
+                if jac is None:
+                    jac = pin.computeFrameJacobian(model, data, q, fid, LWA)
+                if wall.axis is not None and not wall.needs_velocity:
+                    tau = tau - jac[wall.axis] * (fn * wall.sign)
+                else:
+                    tau = tau - jac.T @ wall.wrench_of(fn, velocity)
+        return pin.aba(model, data, q, qd, tau)
+
+    def _derivative(self, x: np.ndarray, tau: np.ndarray) -> np.ndarray:
+        """ẋ = [q̇; q̈] of the state x = [q; q̇] under ``tau`` (2.3)."""
+        n = self._n
+        return np.concatenate((x[n:], self._acceleration(x[:n], x[n:], tau)))
 
     def measured_acceleration(self) -> np.ndarray:
         """q̈ at the current state under the torque being applied (what an accelerometer reads)."""
         return self.acceleration(self.q, self.qd, self.tau)
 
     def step(self, tau: np.ndarray, period: float, substeps: int | None = None) -> None:
-        """Advance by ``period`` with ``tau`` held (RK4 in ``substeps`` sub-steps, default the config's)."""
+        """Advance by ``period`` with ``tau`` held (RK4 in ``substeps`` sub-steps, default the config's).
+
+        RK4 on the stacked state x = [q; q̇], ẋ = [q̇; q̈]: element by element the same operations in
+        the same order as the same scheme written for q and q̇ apart (k_2's q-part is q + h/2 q̇, its
+        q̇-part q̇ + h/2 q̈_1, ...), with half the array operations."""
         tau = np.asarray(tau, dtype=float)
         if self._torque_limits is not None:
             tau, clipped = saturate(tau, self._torque_limits)
             self.limit_counts.torque += clipped
         self.tau = tau
-        n = self.config.substeps if substeps is None else substeps
-        h = period / n
-        q, qd = self.q, self.qd
-        f = self.acceleration
+        substeps = self.config.substeps if substeps is None else substeps
+        h = period / substeps
+        half, sixth = 0.5 * h, h / 6.0  # the scalar factors, as Python evaluates 0.5 * h * x and (h / 6.0) * x
+        n, f = self._n, self._derivative
+        x = np.concatenate((self.q, self.qd))
         position_hit = velocity_hit = False
-        for _ in range(n):
-            a1 = f(q, qd, tau)
-            q2, v2 = q + 0.5 * h * qd, qd + 0.5 * h * a1
-            a2 = f(q2, v2, tau)
-            q3, v3 = q + 0.5 * h * v2, qd + 0.5 * h * a2
-            a3 = f(q3, v3, tau)
-            q4, v4 = q + h * v3, qd + h * a3
-            a4 = f(q4, v4, tau)
-            q = q + (h / 6.0) * (qd + 2.0 * v2 + 2.0 * v3 + v4)
-            qd = qd + (h / 6.0) * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
+        for _ in range(substeps):
+            k1 = f(x, tau)
+            k2 = f(x + half * k1, tau)
+            k3 = f(x + half * k2, tau)
+            k4 = f(x + h * k3, tau)
+            x = x + sixth * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
             if self._state_limits:
-                q, qd, hit_p, hit_v = enforce_state_limits(self.limits, q, qd)
+                q, qd, hit_p, hit_v = enforce_state_limits(self.limits, x[:n], x[n:])
+                if hit_p or hit_v:
+                    x = np.concatenate((q, qd))
                 position_hit, velocity_hit = position_hit or hit_p, velocity_hit or hit_v
         self.limit_counts.position += position_hit
         self.limit_counts.velocity += velocity_hit
-        if not all_finite(q, qd):
+        q, qd = x[:n], x[n:]
+        if not all_finite(x):
             raise PlantDivergedError('plant state became non-finite')
         self.q, self.qd = q, qd
 

@@ -52,8 +52,11 @@ def run_graph(
     domain_id: int | None = None,
     timeout: float | None = None,
     rt_priority: int = 0,
+    compose: bool = False,
 ) -> dict[str, Any]:
     """Run ``scenario`` through the node graph, record the bag, analyse it; returns the metrics.
+
+    ``compose``: every node in one process on one executor (``record_graph``'s ``compose``).
 
     ``rt_priority`` (realtime mode): SCHED_FIFO priority of every node but the recorder
     (``HYBRID_RT_PRIORITY``, see :func:`hybrid_common.node_runner.tune_process`); 0 = normal scheduling.
@@ -71,6 +74,7 @@ def run_graph(
             domain_id=domain_id,
             timeout=timeout,
             rt_priority=rt_priority,
+            compose=compose,
         )
     except GraphRunInterrupted as exc:
         try:

@@ -19,6 +19,11 @@ Names: one scheme for nodes, processes and logs. Every node is named by its role
 Start barrier: every process gets the graph in ``HYBRID_GRAPH`` (:mod:`hybrid_common.start_barrier`)
 and the coordinator waits for all of them to be matched before it publishes t_0.
 
+Composed (``compose=True``, ``run_all.py --compose``): the same nodes, built from the same command lines,
+as node objects in one process ``/composed`` on one executor (:mod:`hybrid_bringup.composed`; its log is
+``logs/composed.log``); it is supervised, stopped and salvaged as the recorder's process is, and
+``logs/pids.json`` maps it and each of its nodes to its PID (:meth:`GraphRun.node_pids`).
+
 Process faults
     * The PIDs are written to ``logs/pids.json`` as they start (for operators and tests).
     * A node that dies (e.g. SIGKILL) is noticed within :data:`~hybrid_bringup.processes.POLL_S`; the
@@ -45,13 +50,14 @@ from hybrid_common.graph import CONTROLLER, COORDINATOR, PLANT, RECORDER, SENSOR
 from hybrid_common.loop_timing import RT_PRIORITY_ENV
 from hybrid_common.start_barrier import GRAPH_ENV, GraphDescription
 
-from hybrid_bringup.processes import GraphRun, GraphRunError, NodeProcess, isolated_env, supervise
+from hybrid_bringup.processes import COMPOSED_PROCESS, GraphRun, GraphRunError, NodeProcess, isolated_env, supervise
 from hybrid_bringup.scenario import Scenario
 
 __all__ = [
     'GraphRecording',
     'GraphRunError',
     'GraphRunInterrupted',
+    'composed_process',
     'estimate_bag_bytes',
     'follower_namespaces',
     'graph_processes',
@@ -244,6 +250,7 @@ def record_graph(
     domain_id: int | None = None,
     timeout: float | None = None,
     rt_priority: int = 0,
+    compose: bool = False,
 ) -> GraphRecording:
     """Run ``scenario`` through the node graph and record the bag into ``out_dir/bag``.
 
@@ -256,14 +263,19 @@ def record_graph(
 
     ``rt_priority`` (realtime mode): SCHED_FIFO priority of every node but the recorder
     (``HYBRID_RT_PRIORITY``, see :func:`hybrid_common.node_runner.tune_process`); 0 = normal scheduling.
+
+    ``compose``: every node in one process on one executor (:func:`composed_process`; with ``rt_priority``
+    the recorder shares the nodes' priority) instead of a process per node; the same nodes, topics, bag.
     """
     namespaces = follower_namespaces(followers)
-    run = _prepare_run(scenario, out_dir, mode, namespaces, domain_id, rt_priority)
+    run = _prepare_run(scenario, out_dir, mode, namespaces, domain_id, rt_priority, compose)
     finishers = {node_name(COORDINATOR)}
     if mode == 'realtime':  # the realtime plants finish after their steps, as the coordinator's clock does
         finishers |= {node_name(PLANT, ns) for ns in ['leader', *namespaces]}
+    if compose:  # the composed process exits 0 once its finisher nodes are done
+        finishers = {COMPOSED_PROCESS}
     failure, wall, codes = supervise(run, finishers, timeout or max(120.0, 20 * scenario.duration))
-    recorder = node_name(RECORDER)
+    recorder = COMPOSED_PROCESS if compose else node_name(RECORDER)
     opens, bag_note = _check_bag(out_dir / 'bag', codes.get(recorder))
     if opens and failure is None:
         bag_note += _add_frames(out_dir / 'bag', scenario, namespaces)
@@ -290,8 +302,28 @@ def _add_frames(bag: Path, scenario: Scenario, namespaces: list[str]) -> str:
     return ''
 
 
+def composed_process(processes: list[NodeProcess], logs: Path, mode: str) -> NodeProcess:
+    """One process running every node of ``processes`` as its own node on one executor
+    (:mod:`hybrid_bringup.composed`), built from their command lines (``logs/composed.json``); its log is
+    ``logs/composed.log``."""
+    from hybrid_bringup.composed import ComposedNode, write_spec
+
+    spec = logs / 'composed.json'
+    write_spec(spec, [ComposedNode.from_argv(p.name, p.argv) for p in processes])
+    argv = [sys.executable, '-m', 'hybrid_bringup.composed', str(spec)]
+    if mode == 'realtime':
+        argv.append('--realtime')
+    return NodeProcess(COMPOSED_PROCESS, argv, logs / 'composed.log', hosts=tuple(p.name for p in processes))
+
+
 def _prepare_run(
-    scenario: Scenario, out_dir: Path, mode: str, namespaces: list[str], domain_id: int | None, rt_priority: int
+    scenario: Scenario,
+    out_dir: Path,
+    mode: str,
+    namespaces: list[str],
+    domain_id: int | None,
+    rt_priority: int,
+    compose: bool = False,
 ) -> GraphRun:
     """The output folder with the scenario file, the isolated environment and the processes (not started)."""
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -307,11 +339,12 @@ def _prepare_run(
         flush=True,
     )
     info = {'scenario': scenario.name, 'mode': mode, 'followers': namespaces, 'domain_id': int(env['ROS_DOMAIN_ID'])}
-    return GraphRun(
-        graph_processes(scenario_file, scenario, out_dir, mode, namespaces, info),
-        env,
-        pid_file=out_dir / 'logs' / 'pids.json',
-    )
+    if compose:
+        info['composed'] = True
+    processes = graph_processes(scenario_file, scenario, out_dir, mode, namespaces, info)
+    if compose:
+        processes = [composed_process(processes, out_dir / 'logs', mode)]
+    return GraphRun(processes, env, pid_file=out_dir / 'logs' / 'pids.json')
 
 
 def _check_bag(bag: Path, recorder_status: int | None) -> tuple[bool, str]:

@@ -24,6 +24,11 @@ RECORDER_GRACE_S = 5.0  # the recorder closes the bag: it gets longer
 POLL_S = 0.05  # supervision period
 RECORDER_PROCESS = '/recorder'
 """The recorder's process (and node) name: it is stopped last, after every other node, so it records until the end."""
+COMPOSED_PROCESS = '/composed'
+"""The composed graph's one process (:mod:`hybrid_bringup.composed`): it holds the recorder, so it is stopped as
+the recorder is (last, with :data:`RECORDER_GRACE_S`)."""
+LAST_PROCESSES = frozenset({RECORDER_PROCESS, COMPOSED_PROCESS})
+"""The processes stopped after every other one, with the recorder's grace period: those that close the bag."""
 
 
 class GraphRunError(RuntimeError):
@@ -32,11 +37,18 @@ class GraphRunError(RuntimeError):
 
 @dataclass
 class NodeProcess:
+    """One OS process of a graph run: its name (that of its node), command line and log file.
+
+    ``hosts``: the names of the nodes it runs when that is not just itself (the composed graph's one
+    process runs them all); :meth:`GraphRun.node_pids` maps each of them to this process's PID.
+    """
+
     name: str
     argv: list[str]
     log_path: Path
     process: subprocess.Popen | None = None
     log: Any = field(default=None, repr=False)
+    hosts: tuple[str, ...] = ()
 
     def start(self, env: dict[str, str]) -> None:
         self.log = open(self.log_path, 'w')
@@ -108,12 +120,24 @@ class GraphRun:
             self._write_pids()
 
     def pids(self) -> dict[str, int]:
+        """Process name -> PID of every started process (what ``logs/pids.json`` holds)."""
         return {p.name: p.pid for p in self.processes if p.pid is not None}
 
+    def node_pids(self) -> dict[str, int]:
+        """Node name -> PID of the process that runs it (every node of a composed graph: the one process's)."""
+        out: dict[str, int] = {}
+        for p in self.processes:
+            if p.pid is not None:
+                for name in p.hosts or (p.name,):
+                    out[name] = p.pid
+        return out
+
     def _write_pids(self) -> None:
+        """``pid_file``: every process's and every node's PID by name (:meth:`pids` and :meth:`node_pids`: the
+        same map for separate processes; a composed graph lists its process and each of its nodes)."""
         if self.pid_file is not None:
             tmp = self.pid_file.with_suffix('.tmp')
-            tmp.write_text(json.dumps(self.pids(), indent=2) + '\n')
+            tmp.write_text(json.dumps({**self.node_pids(), **self.pids()}, indent=2) + '\n')
             tmp.replace(self.pid_file)
 
     def wait(self, finishers: set[str], timeout: float) -> None:
@@ -158,8 +182,8 @@ class GraphRun:
             except ValueError:  # not the main thread
                 pass
         try:
-            recorder = [p for p in self.processes if p.name == RECORDER_PROCESS]
-            others = [p for p in self.processes if p.name != RECORDER_PROCESS]
+            recorder = [p for p in self.processes if p.name in LAST_PROCESSES]
+            others = [p for p in self.processes if p.name not in LAST_PROCESSES]
             self.stop_seconds = {}
             self.killed = []
             for group in (others, recorder):

@@ -33,6 +33,7 @@ A write error (full disk, folder removed) stops the recorder with status 2 and a
 
 from __future__ import annotations
 
+import argparse
 import json
 import sys
 from collections.abc import Collection
@@ -174,14 +175,8 @@ class BagRecorder(Node):
                     self._fail(exc)
 
 
-def main(argv: list[str] | None = None) -> int:
-    """``python -m hybrid_bringup.recorder BAG_DIR --followers follower [--clock-mode MODE] [--plant-engine ENGINE]
-    [--info JSON]``."""
-    import argparse
-
-    import rclpy
-    from rclpy.executors import ExternalShutdownException
-
+def build_parser() -> argparse.ArgumentParser:
+    """The recorder's command line (also parsed by :mod:`hybrid_bringup.composed` for its recorder)."""
     p = argparse.ArgumentParser(description='Record the hybrid graph into a rosbag2 (MCAP) bag.')
     p.add_argument('bag', type=Path)
     p.add_argument('--followers', nargs='+', default=['follower'])
@@ -199,14 +194,30 @@ def main(argv: list[str] | None = None) -> int:
         default='builtin',
         help="the plants' engine (mujoco: the follower plants' raw F/T readings are recorded too)",
     )
-    args, ros_args = p.parse_known_args(argv)
-    stop = init_rclpy(ros_args)
+    return p
+
+
+def create_recorder(args: argparse.Namespace, **kwargs: Any) -> BagRecorder:
+    """The recorder of the parsed command line ``args`` (joined to the start barrier of a graph run), with
+    ``run_info.json`` written beside the bag; ``kwargs`` go to :class:`BagRecorder` (``context``, ...)."""
     graph = (args.followers, args.leader, args.clock_mode, args.plant_engine)
-    node = BagRecorder(args.bag, graph_topics(*graph), optional_topics(*graph))
+    node = BagRecorder(args.bag, graph_topics(*graph), optional_topics(*graph), **kwargs)
     join_start_barrier(node)  # a graph run: the coordinator starts once this recorder is matched both ways
     info = json.loads(args.info)
     info['software_version'] = SOFTWARE_VERSION
     (args.bag.parent / 'run_info.json').write_text(json.dumps(info, indent=2) + '\n')
+    return node
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m hybrid_bringup.recorder BAG_DIR --followers follower [--clock-mode MODE] [--plant-engine ENGINE]
+    [--info JSON]``."""
+    import rclpy
+    from rclpy.executors import ExternalShutdownException
+
+    args, ros_args = build_parser().parse_known_args(argv)
+    stop = init_rclpy(ros_args)
+    node = create_recorder(args)
 
     executor = make_executor()
     executor.add_node(node)
