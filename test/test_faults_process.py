@@ -14,6 +14,7 @@ from pathlib import Path
 
 import pytest
 from conftest import ROOT
+from hybrid_bringup.processes import GRACE_S, RECORDER_GRACE_S
 from rosbags.rosbag2 import Reader
 from rosbags.typesys import Stores, get_typestore
 
@@ -57,15 +58,38 @@ def start_run(out: Path, duration: float = 20.0) -> subprocess.Popen:
     )
 
 
-def wait_stepping(proc: subprocess.Popen, out: Path, seconds: float = 1.0) -> dict[str, int]:
-    """Wait until the coordinator has published t_0, then ``seconds`` more; returns the PIDs."""
+PROGRESS_COMMANDS = 60
+"""Follower commands the bag must hold before a fault is injected (the tests then expect more than 50)."""
+
+
+def recorded_commands(out: Path, topic: str = '/follower/joint_command') -> int:
+    """Messages on ``topic`` in the bag as flushed so far (the recorder flushes every 0.2 s; read-only)."""
+    from hybrid_bringup.bag_repair import BagRepairError, read_mcap
+
+    files = sorted((out / 'bag').glob('*.mcap'))
+    if not files:
+        return 0
+    try:
+        content = read_mcap(files[0])
+    except (BagRepairError, OSError):
+        return 0  # not written yet
+    channels = {cid for cid, (_sid, name, _enc) in content.channels.items() if name == topic}
+    return sum(1 for cid, _t, _data in content.messages if cid in channels)
+
+
+def wait_stepping(proc: subprocess.Popen, out: Path, commands: int = PROGRESS_COMMANDS) -> dict[str, int]:
+    """Wait until the coordinator has published t_0 and the bag holds ``commands`` follower commands (progress,
+    not wall time: a loaded machine steps slower); returns the PIDs."""
     log = out / 'logs' / 'coordinator.log'
-    deadline = time.monotonic() + 60
+    deadline = time.monotonic() + 120
     while not (log.exists() and 'publishing t_0' in log.read_text()):
         assert proc.poll() is None, proc.communicate()
         assert time.monotonic() < deadline, 'graph did not start'
         time.sleep(0.05)
-    time.sleep(seconds)
+    while recorded_commands(out) < commands:
+        assert proc.poll() is None, ('the run ended before the fault was injected', proc.communicate())
+        assert time.monotonic() < deadline, f'fewer than {commands} follower commands in the bag after 120 s'
+        time.sleep(0.1)
     assert proc.poll() is None, 'the run ended before the fault was injected'
     return json.loads((out / 'logs' / 'pids.json').read_text())
 
@@ -98,7 +122,11 @@ def finish(proc: subprocess.Popen, timeout: float = 30.0) -> tuple[int, str, flo
     return proc.returncode, err, time.monotonic() - t0
 
 
-STOP_BOUND_S = 3.0  # measured 0.5-0.8 s on 2 cores (rclpy shutdown per node); generous for a loaded CI host
+STOP_BOUND_S = GRACE_S + RECORDER_GRACE_S + 1.0
+"""The runner's stop by design at worst: every node SIGKILLed after its grace, the recorder after its own (measured
+0.5-0.8 s on 2 cores, rclpy shutdown per node; a fixed 3 s was a bet on the machine's speed)."""
+FINISH_BOUND_S = STOP_BOUND_S + 10.0
+"""From the fault to run_all's exit: the stop, then the bag check (and salvage) and the analysis of what ran."""
 
 
 def stop_seconds(err: str) -> float:
@@ -137,14 +165,14 @@ def assert_contiguous_up_to(steps: dict[str, list[int]], last: int) -> None:
 def test_sigkilled_controller_stops_the_run_and_keeps_the_bag(tmp_path):
     out = tmp_path / 'run'
     proc = start_run(out)
-    # 3 s after t_0 (of a 6-17 s run): localhost discovery can hold step 0 for over a second after the
-    # coordinator saw every reader matched (one CI run had no follower command 1 s in); 3 s is still mid-run.
-    pids = wait_stepping(proc, out, seconds=3.0)
+    # once the bag holds 60 follower commands (of 2000): mid-run, whatever the machine's speed (a fixed wall-clock
+    # delay after t_0 once found only 35 lockstep steps on a loaded machine, or no command at all)
+    pids = wait_stepping(proc, out)
     os.kill(pids['/follower/controller'], signal.SIGKILL)
     status, err, took = finish(proc)
     assert status != 0
     assert 'node /follower/controller was killed by SIGKILL' in err, err
-    assert stop_seconds(err) < STOP_BOUND_S and took < 10.0, err
+    assert stop_seconds(err) < STOP_BOUND_S and took < FINISH_BOUND_S, err
     assert_no_orphans(pids)
     bag = out / 'bag'
     assert (bag / 'metadata.yaml').exists() and not (out / 'bag.partial').exists()  # closed cleanly
@@ -157,8 +185,9 @@ def test_sigkilled_controller_stops_the_run_and_keeps_the_bag(tmp_path):
 def test_sigkilled_recorder_bag_is_salvaged(tmp_path):
     out = tmp_path / 'run'
     proc = start_run(out)
-    # 3 s in (of ~5.5 s): killed at 1.5 s, one run's salvaged bag had no follower command yet (a flake, not a loss).
-    pids = wait_stepping(proc, out, seconds=3.0)
+    # once the bag holds 60 follower commands (of 2000): mid-run, whatever the machine's speed (a fixed wall-clock
+    # delay after t_0 once found only 35 lockstep steps on a loaded machine, or no command at all)
+    pids = wait_stepping(proc, out)
     os.kill(pids['/recorder'], signal.SIGKILL)
     status, err, _ = finish(proc)
     assert status != 0
@@ -176,13 +205,13 @@ def test_sigkilled_recorder_bag_is_salvaged(tmp_path):
 def test_signal_to_run_all_stops_cleanly(tmp_path, sig):
     out = tmp_path / 'run'
     proc = start_run(out)
-    # 3 s after t_0, as the kill tests: on a starved 2-core machine the first follower command came more than
-    # 0.5 s after t_0 in two CI runs (no command in the bag); the signal must still come mid-run.
-    pids = wait_stepping(proc, out, seconds=3.0)
+    # once the bag holds 60 follower commands (of 2000): mid-run, whatever the machine's speed (a fixed wall-clock
+    # delay after t_0 once found only 35 lockstep steps on a loaded machine, or no command at all)
+    pids = wait_stepping(proc, out)
     proc.send_signal(sig)
     status, err, took = finish(proc)
     assert status != 0 and f'interrupted by {sig.name}' in err, err
-    assert stop_seconds(err) < STOP_BOUND_S and took < 10.0, err
+    assert stop_seconds(err) < STOP_BOUND_S and took < FINISH_BOUND_S, err
     assert_no_orphans(pids)
     assert 'closed cleanly' in err and not (out / 'bag.partial').exists()
     steps = steps_by_topic(out / 'bag')

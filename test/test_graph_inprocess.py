@@ -365,12 +365,20 @@ def test_realtime_graph_runs(context):
         while not clock.done and time.monotonic() < deadline:
             executor.spin_once(timeout_sec=0.05)
         assert clock.done and not clock.failed
+        # Progress, not a wall-clock window: wait until both plants have ticked 100 periods (1 s on an idle
+        # machine), then until both controllers have answered those steps. A plant's k follows the wall-clock
+        # grid (skipped ticks are integrated), so it can never be far ahead of the time since t_0.
         start = time.monotonic()
-        while time.monotonic() - start < 1.0:
+        deadline = start + 30.0
+        while min(leader_plant.k, follower_plant.k) < 100 and time.monotonic() < deadline:
             executor.spin_once(timeout_sec=0.05)
-        # ~100 ticks in 1 s; loose bounds, this is wall-clock timing on a possibly busy machine.
-        assert 50 <= leader_plant.k <= 110 and 50 <= follower_plant.k <= 110, (leader_plant.k, follower_plant.k)
-        assert leader.last_k >= leader_plant.k - 5 and follower.last_k >= follower_plant.k - 5
+        elapsed = time.monotonic() - start
+        assert min(leader_plant.k, follower_plant.k) >= 100, (leader_plant.k, follower_plant.k)
+        assert max(leader_plant.k, follower_plant.k) <= elapsed / 0.01 + 10, (leader_plant.k, follower_plant.k, elapsed)
+        reached = min(leader_plant.k, follower_plant.k)
+        while min(leader.last_k, follower.last_k) < reached - 5 and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.05)
+        assert leader.last_k >= reached - 5 and follower.last_k >= reached - 5, (leader.last_k, follower.last_k)
         assert follower.faults == 0
         assert np.all(np.isfinite(follower_plant.plant.q))
     finally:

@@ -143,7 +143,8 @@ def test_default_qos_subscribers_get_live_samples_and_a_running_clock_in_realtim
         probe.spin_until(lambda: min(len(v) for v in probe.samples.values()) >= 10, 10.0, proc)
         probe.leave()
         joined = probe.clock_ns[-1][0]
-        probe.spin_until(lambda: probe.clock_ns[-1][0] - joined > 0.5, 5.0, proc)  # /clock goes on arriving
+        # /clock goes on arriving: 25 more messages (~0.25 s idle; a deadline, not a window, on a loaded machine)
+        probe.spin_until(lambda: sum(w >= joined for w, _ in probe.clock_ns) >= 25, 10.0, proc)
     finally:
         probe.close()
         proc.communicate(timeout=120)  # how the run ends on a loaded machine is test_graph_*'s concern
@@ -153,7 +154,7 @@ def test_default_qos_subscribers_get_live_samples_and_a_running_clock_in_realtim
         assert stamps == sorted(stamps) and len(set(stamps)) == len(stamps), (topic, label)
         assert probe.profiles[topic].durability == DurabilityPolicy.VOLATILE, topic  # what echo picks now
     recent = [s for w, s in probe.clock_ns if w >= joined]
-    assert len(recent) >= 25 and recent == sorted(recent), len(recent)  # ~50 in 0.5 s of wall time
+    assert len(recent) >= 25 and recent == sorted(recent), len(recent)
 
 
 def test_lockstep_bag_holds_every_step_exactly_once(tmp_path):

@@ -92,15 +92,17 @@ def test_plant_node_speaks_the_ros2_control_profile(context) -> None:
         assert wrenches[-1].header.frame_id == plant.sensor_frame
         hold = np.array(plant.plant.tau, dtype=float)
         commands.publish(Float64MultiArray(data=[float(v) for v in hold + 0.5]))
-        start = time.monotonic()
-        while time.monotonic() - start < 0.3:
+        # until the command has arrived (a deadline, not a wall-clock window: a loaded machine delivers later)
+        deadline = time.monotonic() + SPIN_DEADLINE_S
+        while not np.allclose(plant.plant.tau, hold + 0.5) and time.monotonic() < deadline:
             executor.spin_once(timeout_sec=0.02)
         np.testing.assert_allclose(plant.plant.tau, hold + 0.5)  # the command is being held
         commands.publish(Float64MultiArray(data=[1.0, 2.0]))  # wrong length: dropped and counted
-        start = time.monotonic()
-        while time.monotonic() - start < 0.2:
+        deadline = time.monotonic() + SPIN_DEADLINE_S
+        while plant.dropped_by_reason['length'] < 1 and time.monotonic() < deadline:
             executor.spin_once(timeout_sec=0.02)
         assert plant.dropped_by_reason['length'] == 1
+        np.testing.assert_allclose(plant.plant.tau, hold + 0.5)  # the dropped command changed nothing
     finally:
         executor.shutdown()
         plant.destroy_node()

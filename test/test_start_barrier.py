@@ -69,15 +69,20 @@ def test_a_node_passes_only_once_its_own_endpoints_are_matched(context, monkeypa
         peers.create_subscription(JointTrajectory, '/leader/joint_state_full', lambda _m: None, 10)
         peers.create_publisher(JointState, '/leader/joint_command', 10)
         peers.create_publisher(Clock, '/clock', 10)
-        spin(0.5)
-        assert barrier.missing() == ['publisher /leader/joint_states: 1 of 2 readers matched'] and not barrier.passed
+        one_missing = ['publisher /leader/joint_states: 1 of 2 readers matched']
+        deadline = time.monotonic() + 10.0  # until discovery has matched the new peers (slower on a loaded machine)
+        while barrier.missing() != one_missing and time.monotonic() < deadline:
+            spin(0.05)
+        assert barrier.missing() == one_missing and not barrier.passed
         assert peers.count_subscribers(START_BARRIER_TOPIC) == 0
         peers.create_subscription(JointState, '/leader/joint_states', lambda _m: None, 10)
         deadline = time.monotonic() + 5.0
         while not barrier.passed and time.monotonic() < deadline:
             spin(0.05)
         assert barrier.passed and barrier.missing() == []
-        spin(0.2)
+        deadline = time.monotonic() + 10.0
+        while peers.count_subscribers(START_BARRIER_TOPIC) < 1 and time.monotonic() < deadline:
+            spin(0.05)
         assert peers.count_subscribers(START_BARRIER_TOPIC) == 1  # what the coordinator counts
 
         # a node that is not one of the graph's (a viewer) or a run without the variable: no barrier at all
