@@ -22,7 +22,7 @@ $(STAMP): requirements.lock requirements.txt $(addsuffix /setup.py,$(PACKAGES))
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet -r requirements.lock  # everything, tools included (setuptools < 80 for colcon)
 	$(PY) -m pip install --quiet --no-deps $(addprefix -e ,$(PACKAGES))
-	$(PY) -c "import rclpy, pinocchio, rosbags, numpy, mypy, colcon_core, mujoco; print('venv ready: pinocchio', pinocchio.__version__)"
+	$(PY) -c "import rclpy, pinocchio, rosbags, numpy, mypy, colcon_core, mujoco, dask, distributed; print('venv ready: pinocchio', pinocchio.__version__)"
 	touch $(STAMP)
 
 run: $(STAMP)

@@ -17,7 +17,7 @@
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-pil</exec_depend>
-  <!-- rosbags (MCAP bag reading) comes from pip: requirements.lock -->
+  <!-- rosbags (MCAP bag reading) and dask/distributed (the sweep engine) come from pip: requirements.lock -->
 
   <test_depend>python3-pytest</test_depend>
 
