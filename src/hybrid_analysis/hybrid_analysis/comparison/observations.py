@@ -48,6 +48,13 @@ def observations(cases: list[Case], by: Records, w: float) -> list[str]:
     zero_peak = _m(by, 'circle_zero_force', 'hybrid_thesis', 'peak_force_N')
     rep_peak = _m(by, 'position_farther_repulsive', 'position', 'peak_force_N')
     rep_contact = _m(by, 'position_farther_repulsive', 'position', 'contact_fraction_after_first_contact')
+    rep_metrics = (by.get(('position_farther_repulsive', 'position')) or {}).get('metrics') or {}
+    if rep_metrics.get('finite') is False:  # run, but it diverged: say so rather than "not run"
+        rep_result = f'the run diverged ({rep_metrics.get("unstable_reason") or "non-finite state"})'
+    else:
+        rep_result = (
+            f'peak {_f(rep_peak, ".3g")} N, in contact {_f(rep_contact, ".0%")} of the time after first contact'
+        )
     return [
         '## Thesis observations we do not reproduce',
         '',
@@ -67,8 +74,8 @@ def observations(cases: list[Case], by: Records, w: float) -> list[str]:
         'ÿ = −K_fd ẏ (4.32, F = 0 in free space): only a disturbance along y moves it, and the exact model leaves '
         'none. A drift needs a model or integration error the thesis does not describe |',
         '| position scenarios against the repulsive field (Fig. 5.12, 5.13) | the scenarios use a spring–damper '
-        f'wall; faithful variant (position_wall_farther on the field): peak {_f(rep_peak, ".3g")} N, in contact '
-        f'{_f(rep_contact, ".0%")} of the time after first contact (`position`) | the field reaches ρ0 = 50 mm in '
+        f'wall; faithful variant (position_wall_farther on the field, `position`): {rep_result} | the field '
+        'reaches ρ0 = 50 mm in '
         'front of the wall, so a reference 0.5 % (4 mm) short of the wall still sits deep in it and presses: the '
         'thesis\'s "never achieved contact" needs a contact that starts at the surface |',
         '',
