@@ -321,6 +321,16 @@ DIAGNOSTICS = TopicSpec(
     "each follower controller's mode, flags, counters and input ages",
     arms=(FOLLOWER,),
 )
+PLANT_DIAGNOSTICS = TopicSpec(
+    '/diagnostics',
+    DiagnosticArray,
+    'STATUS_QOS',
+    PLANT,
+    (Reader(RECORDER),),
+    "realtime: each plant's stall and watchdog counters (hybrid_common.node_status; hardware_id <arm>/plant)",
+    arms=ARM_ROLES[PLANT],
+    when=REALTIME_ONLY,
+)
 CLOCK = TopicSpec(
     '/clock',
     Clock,
@@ -347,6 +357,7 @@ TOPICS: tuple[TopicSpec, ...] = (
     POSE_ERROR,
     VELOCITY_ERROR,
     DIAGNOSTICS,
+    PLANT_DIAGNOSTICS,
     PLANT_LOOP_TIMING,
     CONTROLLER_LOOP_TIMING,
     SENSOR_LOOP_TIMING,
