@@ -348,10 +348,11 @@ def test_realtime_leader_stale_and_own_state_stale(context, reference):
         s = d.status_for(29)
         assert status_value(s, 'mode') == MODE_SAFE and int(status_value(s, 'flags')) & FLAG['leader_stale']
         assert all(np.all(np.isfinite(d.commands[k])) for k in range(10, 30) if k in d.commands)
-        for k in range(30, 35):  # leader back
-            tick(k)
+        for k in range(30, 35):  # leader back after more than resync_after_periods: the law again, on the
+            tick(k)  # reference blended back to the leader (resync_time_s), every input fresh
         assert d.spin(lambda: 34 in d.commands, 2.0)
-        assert status_value(d.status_for(34), 'mode') == MODE_HYBRID
+        s = d.status_for(34)
+        assert status_value(s, 'mode') == MODE_SAFE and int(status_value(s, 'flags')) == FLAG['resync']
         # own state stale: no state, no command; the watchdog reports mode 3 + state_stale
         count = d.command_count
         assert d.spin(lambda: int(status_value(d.status[-1], 'flags')) & FLAG['state_stale'], 2.0)
@@ -363,7 +364,8 @@ def test_realtime_leader_stale_and_own_state_stale(context, reference):
         assert d.spin(lambda: 35 in d.commands, 2.0) and not node.state_stale
         tick(36)
         assert d.spin(lambda: 36 in d.commands, 2.0)
-        assert status_value(d.status_for(36), 'mode') == MODE_HYBRID
+        s = d.status_for(36)  # still blending (0.5 s from step 31): no stale flag, the blend only
+        assert status_value(s, 'mode') == MODE_SAFE and int(status_value(s, 'flags')) == FLAG['resync']
     finally:
         d.close()
 

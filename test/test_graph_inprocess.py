@@ -39,7 +39,9 @@ from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from wall_sensor.sensor_node import WallSensorNode
 
-REALTIME_SCENARIO = Path(__file__).resolve().parents[1] / 'config' / 'scenarios' / 'extra' / 'circle_step_near.yaml'
+REALTIME_SCENARIO = (
+    Path(__file__).resolve().parents[1] / 'config' / 'scenarios' / 'extra' / 'stall_contact.yaml'
+)  # delay-tolerant K_fp (its header)
 SCENARIO = 'circle_step'
 STEPS = 300  # 3 s at 100 Hz
 TOLERANCE = 1e-9  # graph vs headless, per step; the design makes them bit-identical (checked and reported below)
@@ -326,10 +328,11 @@ def test_nodes_refuse_to_start_with_bad_parameters(context):
         LockstepClock(context=context, parameter_overrides=[Parameter('steps', value=0)])
 
 
-# Wall-clock timing on a shared 2-core VM: six nodes on one single-threaded executor. When the machine is
-# starved the plants hold stale commands for several periods and the sampled loop can diverge (seen in one
-# fresh-clone CI run on 2026-12-16; 6 of 6 passed on an idle machine). Rerun once before failing
-# (pytest-rerunfailures, in the lock); stall-proof realtime is issue 15.
+# Wall-clock timing on a shared 2-core VM: six nodes on one single-threaded executor, so commands come
+# periods late. With circle_step_near (the thesis's K_fp = 10) the force loop is unstable at two periods of
+# delay and 2 of 6 runs diverged on an idle machine; stall_contact (K_fp = 2 on the force axis) passed 8 of
+# 8 idle and 3 of 4 with both cores kept busy by scripts/cpu_load.py. Rerun once before failing
+# (pytest-rerunfailures, in the lock).
 @pytest.mark.flaky(reruns=1)
 def test_realtime_graph_runs(context):
     """Smoke test of clock_mode realtime: both plants tick on the wall clock, the controllers keep up.

@@ -109,7 +109,21 @@ def test_realtime_accepts_the_same_leader_sample_for_two_follower_steps():
     t.step(1, leader=False)
     step = t.next()
     assert step.k == 1 and step.leader[0][0] == 0.0  # the newest complete leader data (kept after step 0)
+    assert step.leader_k == 0  # ... and its step, which the node's resynchronization watches
     assert t.drops == []
+
+
+def test_leader_k_is_the_paired_leader_step_and_none_without_leader_data():
+    t = Sync(realtime=True)
+    t.step(0)
+    assert t.next().leader_k == 0
+    t.sync.add_leader_state(5, vec(5), vec(15), t.now)
+    t.sync.add_leader_acceleration(5, vec(25), t.now)
+    t.step(1, leader=False)
+    assert t.next().leader_k == 5  # realtime: the newest complete leader data, whatever its step
+    lock = Sync()
+    lock.step(0)
+    assert lock.next().leader_k == 0
 
 
 def test_lockstep_stale_leader_abandons_the_older_steps_and_answers_the_newest():

@@ -34,7 +34,9 @@ from test_faults_inprocess import PERIOD_NS, SCENARIO, Driver, cols
 from test_faults_inprocess import reference as reference  # the fixture, shared
 from wall_sensor.sensor_node import WallSensorNode
 
-REALTIME_SCENARIO = Path(__file__).resolve().parents[1] / 'config' / 'scenarios' / 'extra' / 'circle_step_near.yaml'
+REALTIME_SCENARIO = (
+    Path(__file__).resolve().parents[1] / 'config' / 'scenarios' / 'extra' / 'stall_contact.yaml'
+)  # delay-tolerant K_fp (its header)
 MANUAL = Parameter('autostart', value=False)
 
 

@@ -98,7 +98,7 @@ def test_status_report_keeps_every_value_the_analysis_reads_by_name():
         MODE_SAFE,
         FLAG['leader_stale'] | FLAG['saturated'],
         dict(zip(DROP_REASONS, range(9), strict=True)),
-        dict(zip(FLAGS, range(10, 18), strict=True)),
+        dict(zip(FLAGS, range(10, 10 + len(FLAGS)), strict=True)),
         0.04,
         float('nan'),
     )

@@ -7,6 +7,11 @@ in the bag) must stay below the follower's ``max_contact_force``, tracking and f
 the counters on ``/diagnostics`` say what the graph did meanwhile (a plant's catch-up and own hold, the
 follower's fallbacks). Assertions are on outcomes, not on timing figures: the machine is shared.
 
+The nodes run under SCHED_FIFO priority 50 (``--rt-priority``; where the machine refuses it they warn and
+run normally), as a realtime deployment runs them: the test is about what the nodes do around a stop, and
+at normal priority on a 2-core machine kept busy by other work (the loaded suite runs, issue 15) the
+commands come so many periods late that the force loop is unstable before any stall happens.
+
 Scenario: config/scenarios/extra/stall_contact.yaml (circle_step_near, K_fp = 2 on the force axis): on a
 loaded machine realtime commands come periods late, and the thesis's K_fp = 10 is then unstable on any
 wall before a stall happens (its header says why).
@@ -14,6 +19,7 @@ wall before a stall happens (its header says why).
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import signal
@@ -47,6 +53,19 @@ FORCE_TOLERANCE_N = 2.0  # |F_e| on the force axis after recovery (F_d = 10 N; b
 STORE = get_typestore(Stores.ROS2_JAZZY)
 NODES = ['/leader/plant', '/leader/controller', '/follower/plant', '/follower/sensor', '/follower/controller']
 DOMAIN_BASE = 130  # this file's ROS_DOMAIN_IDs: 130 + the case's index
+RT_PRIORITY = 50
+
+
+def node_errors(out: Path) -> str:
+    """The error lines of every node's log (what to read when a run ended early)."""
+    lines = []
+    for log in sorted((out / 'logs').rglob('*.log')):
+        lines += [
+            f'{log.relative_to(out)}: {line}'
+            for line in log.read_text().splitlines()
+            if '[ERROR]' in line or '[FATAL]' in line
+        ]
+    return '\n'.join(lines[-20:]) or '(no error in the node logs)'
 
 
 def duration(stalls: int) -> float:
@@ -57,6 +76,7 @@ def duration(stalls: int) -> float:
 def start_run(out: Path, domain: int, seconds: float) -> subprocess.Popen:
     argv = [sys.executable, str(RUN_ALL), '--scenario', str(SCENARIO), '--mode', 'realtime']
     argv += ['--duration', str(seconds), '--out', str(out), '--no-plots', '--domain-id', str(domain)]
+    argv += ['--rt-priority', str(RT_PRIORITY)]
     return subprocess.Popen(argv, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
 
@@ -76,14 +96,18 @@ def stall_in_turn(proc: subprocess.Popen, out: Path, groups: list[list[str] | No
     for i, group in enumerate(groups):
         names = sorted(pids) if group is None else group
         time.sleep(max(0.0, t0 + STOP_AT_S + i * (STALL_S + RECOVERY_S + CHECKED_S) - time.monotonic()))
-        assert proc.poll() is None, f'the run ended before stall {i} ({names})'
+        assert proc.poll() is None, f'the run ended before stall {i} ({names}):\n{node_errors(out)}'
         try:
             for name in names:
-                os.kill(pids[name], signal.SIGSTOP)
+                try:
+                    os.kill(pids[name], signal.SIGSTOP)
+                except ProcessLookupError:
+                    raise AssertionError(f'{name} exited before stall {i}:\n{node_errors(out)}') from None
             time.sleep(STALL_S)
         finally:
             for name in names:
-                os.kill(pids[name], signal.SIGCONT)
+                with contextlib.suppress(ProcessLookupError):
+                    os.kill(pids[name], signal.SIGCONT)
         done.append((time.monotonic(), names))
     return done
 
@@ -187,7 +211,7 @@ def run_with_stalls(tmp_path: Path, domain: int, groups: list[list[str] | None])
     finally:
         if proc.poll() is None:
             proc.kill()
-    assert proc.returncode == 0, err[-3000:]  # completed: no node diverged or died
+    assert proc.returncode == 0, f'{err[-3000:]}\n{node_errors(out)}'  # completed: no node diverged or died
     assert json.loads((out / 'metrics.json').read_text())['complete'] is True
     bag = read_bag(out / 'bag')
     forces = contact_forces(bag)

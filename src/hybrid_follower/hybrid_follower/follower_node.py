@@ -214,6 +214,7 @@ class FollowerNode(CountsDrops, FlushesLoopTiming, ManagedNode):
         self._given_scenario = scenario
         self.scenario: FollowerSetup | None = None
         self.safe: SafeController | None = None
+        self._computed_k = self._leader_k = -1
         self._sync: InputSynchroniser | None = None
         self._topics: FollowerTopics | Ros2ControlTopics | None = None
         self._status: StatusPublisher | None = None
@@ -300,6 +301,8 @@ class FollowerNode(CountsDrops, FlushesLoopTiming, ManagedNode):
         self._drops = DropCounter(self.get_logger())
         self._sync = self._new_synchroniser()
         self.last_flags = 0
+        self._computed_k = -1  # the last step computed (a larger gap to the next one resynchronizes)
+        self._leader_k = -1  # the step of the leader data it used
 
     def _new_synchroniser(self) -> InputSynchroniser:
         return InputSynchroniser(
@@ -490,10 +493,33 @@ class FollowerNode(CountsDrops, FlushesLoopTiming, ManagedNode):
                 return
             self._compute(step, start_ns)
 
+    def _resynchronize_after_a_gap(self, step: StepInputs) -> None:
+        """A jump of more than ``resync_after_periods`` in the steps computed (this node or its plant stalled)
+        or in the leader data paired with them (a follower state from before a stall paired with the newest
+        leader data) starts the safety layer's resynchronization."""
+        gaps = []
+        if self._computed_k >= 0:
+            gaps.append(('steps', self._computed_k, step.k))
+        if step.leader_k is not None and self._leader_k >= 0:
+            gaps.append(('leader steps', self._leader_k, step.leader_k))
+        self._computed_k = step.k
+        if step.leader_k is not None:
+            self._leader_k = step.leader_k
+        for what, before, now in gaps:
+            if now - before > self.safety.resync_after_periods:
+                assert self.safe is not None  # configured
+                self.safe.resynchronize()
+                self.get_logger().warning(
+                    f'{what} {before} -> {now} at step {step.k}: resynchronizing with the leader over '
+                    f'{self.safety.resync_time_s} s'
+                )
+                return
+
     def _compute(self, step: StepInputs, start_ns: int) -> None:
         safe, topics, status, sync = self.safe, self._topics, self._status, self._sync
         assert safe is not None and topics is not None and status is not None and sync is not None
         k = step.k
+        self._resynchronize_after_a_gap(step)
         t = step_time(k, self.period)
         f_d = self.force_reference.wrench(t)
         target = self.target

@@ -68,6 +68,8 @@ SAFETY_DESCRIPTIONS = {
     'force_release_ratio': 'Back-off ends when |F| < ratio * max_contact_force',
     'hold_stiffness': 'Joint hold stiffness k_p [1/s^2] (mass-scaled)',
     'hold_damping': 'Joint hold damping k_d [1/s] (mass-scaled)',
+    'resync_after_periods': 'A gap of more than this many periods (own steps, or leader held) resynchronizes',
+    'resync_time_s': 'Resynchronization: blend from the last synchronized leader pose to the leader over this [s]',
 }
 ARRAY_NOTE = 'an array parameter cannot carry a ROS range: the node checks each entry'
 """What the descriptor of an array parameter says about its (missing) range."""

@@ -50,7 +50,8 @@ INPUTS = ('leader', 'wrench', 'state')
 class StepInputs:
     """What the controller computes step ``k`` from: the follower state, and the leader's (q_l, q̇_l, q̈_l)
     and the wrench (sensor frame), each None when stale; ``wrench_age_s``: t_k minus the wrench's stamp [s]
-    (None without a wrench)."""
+    (None without a wrench); ``leader_k``: the step of the leader data (None when stale; realtime pairs
+    the newest, lockstep ``k``)."""
 
     k: int
     q: np.ndarray
@@ -58,6 +59,7 @@ class StepInputs:
     leader: tuple[np.ndarray, np.ndarray, np.ndarray] | None
     wrench: np.ndarray | None
     wrench_age_s: float | None = None
+    leader_k: int | None = None
 
 
 class InputSynchroniser:
@@ -287,9 +289,9 @@ class InputSynchroniser:
         self.last_k = k
         self._purge(k, kl)
         if stamped_wrench is None:
-            return StepInputs(k, q, qd, leader, None)
+            return StepInputs(k, q, qd, leader, None, None, kl)
         stamp_k, wrench = stamped_wrench
-        return StepInputs(k, q, qd, leader, wrench, (k - stamp_k) * self.period)  # state stamp - wrench stamp
+        return StepInputs(k, q, qd, leader, wrench, (k - stamp_k) * self.period, kl)  # age: state - wrench stamp
 
     def _abandon(self, k_new: int) -> None:
         for j in [j for j in self._follower if j < k_new]:

@@ -34,6 +34,13 @@ bit-identical to headless. Otherwise it replaces or modifies the command and say
                            joint hold to ``q_safe`` is published instead; if even that is
                            non-finite, no command (mode FAULT).
 ``saturated``              a joint torque was clipped to the robot's torque limits.
+``resync``                 after a gap (the node's own steps jumped by more than
+                           ``resync_after_periods``: this controller or its plant stalled; or the
+                           leader was held that long) the leader reference the law gets is blended
+                           from the last synchronized pose to the leader's over ``resync_time_s``
+                           (:class:`Resynchronization`): the follower catches up along a smooth
+                           path instead of stepping at a pose up to a stall's worth of motion away
+                           (measured before: 320 mm steps, 12 rad/s joint speeds and lost contact).
 
 Mode (:data:`MODES`; the ``mode`` key of the follower's ``/diagnostics`` status, by name): hybrid,
 override (hybrid with the target_wrench override), position (pure position mode), fault (no command
@@ -70,6 +77,7 @@ FLAGS: tuple[str, ...] = (
     'force_limit',
     'non_finite',
     'saturated',
+    'resync',
 )
 FLAG = {name: 1 << i for i, name in enumerate(FLAGS)}
 """Bit of each flag in a step's flag word (reported by name in the ``flags`` key of ``/diagnostics``)."""
@@ -104,6 +112,38 @@ class StepOutput:
     nominal: bool  # the command is exactly the nominal law's
 
 
+class Resynchronization:
+    """The blend X_r = X_0 + s(τ) (X_l - X_0), τ = i / n, with the quintic s = 10τ³ - 15τ⁴ + 6τ⁵ (zero
+    speed and acceleration at both ends), X_0 the last synchronized leader pose; its derivatives
+    Ẋ_r = s Ẋ_l + ṡ (X_l - X_0), Ẍ_r = s Ẍ_l + 2 ṡ Ẋ_l + s̈ (X_l - X_0). Step i = 1 .. n, then done."""
+
+    def __init__(self, start_pose: np.ndarray, steps: int, period: float) -> None:
+        if steps < 1 or not period > 0:
+            raise ValueError(f'Resynchronization: expected steps >= 1 and period > 0, got {steps!r}, {period!r}')
+        self.start_pose = np.array(start_pose, dtype=float)
+        self.steps = steps
+        self.duration = steps * period
+        self.i = 0
+
+    @property
+    def done(self) -> bool:
+        return self.i >= self.steps
+
+    def reference(self, leader: LeaderMotion) -> LeaderMotion:
+        """The blended reference for this step's leader motion (advances the blend one step)."""
+        self.i += 1
+        tau = min(self.i / self.steps, 1.0)
+        blend = tau**3 * (10.0 - 15.0 * tau + 6.0 * tau**2)
+        rate = 30.0 * tau**2 * (1.0 - tau) ** 2 / self.duration
+        curvature = 60.0 * tau * (1.0 - tau) * (1.0 - 2.0 * tau) / self.duration**2
+        offset = leader.pose - self.start_pose
+        return LeaderMotion(
+            self.start_pose + blend * offset,
+            blend * leader.velocity + rate * offset,
+            blend * leader.acceleration + 2.0 * rate * leader.velocity + curvature * offset,
+        )
+
+
 _NAN6 = np.full(6, np.nan)
 _DEFAULT_PARAMS = SafetyParams()
 _FAULT_FLAGS = FLAG['euler_singularity'] | FLAG['non_finite']
@@ -121,6 +161,7 @@ class _Step:
     flags: int = 0
     leader: LeaderMotion | None = None  # X_l, Ẋ_l, Ẍ_l the law gets
     leader_held: bool = False  # ``leader`` is the held pose (or None), not this step's sample
+    resync: bool = False  # ``leader`` is blended from the last synchronized pose (a resynchronization)
     damping: float = 0.0  # γ the law uses
     fallback_force_axes: bool = False  # stale wrench: the force axes hold their pose by position control
     joint_hold: bool = False  # the command is the joint hold, not the law's
@@ -161,6 +202,9 @@ class SafeController:
         self.force_pose: np.ndarray | None = None  # follower pose at the last valid wrench
         self.q_safe: np.ndarray | None = None  # last configuration clear of the Euler band and force limit
         self.backing_off = False
+        self.resynchronization: Resynchronization | None = None  # the blend under way, if any
+        self.resyncs = 0
+        self._held_streak = 0  # consecutive steps with the leader held
         self.saturated = 0
         self.faults = 0
         self.flag_steps = dict.fromkeys(FLAGS, 0)
@@ -208,6 +252,16 @@ class SafeController:
         self._llt.compute(gram)
         return self._llt.info() != eigenpy.ComputationInfo.Success
 
+    def resynchronize(self) -> None:
+        """Start the blend from the last synchronized leader pose to the leader's (the node calls it after a
+        gap in its own steps; :meth:`step` after a long leader hold). No-op before any synchronized pose or
+        with ``resync_time_s`` 0."""
+        p = self.params
+        steps = round(p.resync_time_s / (self.period or 0.01))
+        if steps >= 1 and self.leader_hold is not None:
+            self.resynchronization = Resynchronization(self.leader_hold.pose, steps, self.period or 0.01)
+            self.resyncs += 1
+
     def joint_hold(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         p = self.params
         return joint_hold_torque(self.model, self._data, q, qd, self.q_safe, p.hold_stiffness, p.hold_damping)
@@ -247,11 +301,28 @@ class SafeController:
         else:
             s.leader = self._observe(s, leader_state)
         s.leader_held = s.leader is None
-        if s.leader_held:
+        if not s.leader_held:
+            if self._held_streak > self.params.resync_after_periods:
+                self.resynchronize()
+            self._held_streak = 0
+            self._resynchronized(s)
+        else:
+            self._held_streak += 1
             if self.leader_hold is not None:
                 s.leader = LeaderMotion(self.leader_hold.pose.copy(), np.zeros(6), np.zeros(6))
             if self.force_desired_hold is not None and not override:
                 s.force_desired = self.force_desired_hold.copy()
+
+    def _resynchronized(self, s: _Step) -> None:
+        """During a resynchronization: the blended reference in place of the leader's motion."""
+        blend = self.resynchronization
+        if blend is None or s.leader is None:
+            return
+        s.leader = blend.reference(s.leader)
+        s.resync = True
+        s.flags |= FLAG['resync']
+        if blend.done:
+            self.resynchronization = None
 
     def _observe(self, s: _Step, leader_state: tuple[np.ndarray, np.ndarray, np.ndarray]) -> LeaderMotion | None:
         """The leader's motion, or None (flagged) if it is singular, non-finite or in the Euler band."""
@@ -395,6 +466,7 @@ class SafeController:
             s.torque is not None
             and not s.joint_hold
             and not s.leader_held
+            and not s.resync
             and not s.fallback_force_axes
             and s.force_desired is force_desired
             and s.damping == self.config.jacobian_damping

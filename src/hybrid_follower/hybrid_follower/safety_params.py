@@ -33,14 +33,22 @@ class SafetyParams:
     force_release_ratio: float = 0.8  # back-off ends when |F| < ratio * max_contact_force
     hold_stiffness: float = DEFAULT_STIFFNESS  # 1/s², joint hold
     hold_damping: float = DEFAULT_DAMPING  # 1/s, joint hold
+    resync_after_periods: int = 10  # a gap longer than this (own steps, or leader held) -> resynchronize
+    resync_time_s: float = 0.5  # s; the blend from the last synchronized leader pose to the leader's (0: none)
 
     @classmethod
     def names(cls) -> tuple[str, ...]:
         return tuple(f.name for f in fields(cls))
 
 
-_INT_PARAMS = {'leader_stale_periods', 'wrench_stale_periods', 'state_stale_periods', 'max_lead_periods'}
-_NONNEG_PARAMS = {'min_singular_value', 'hold_stiffness'}
+_INT_PARAMS = {
+    'leader_stale_periods',
+    'wrench_stale_periods',
+    'state_stale_periods',
+    'max_lead_periods',
+    'resync_after_periods',
+}
+_NONNEG_PARAMS = {'min_singular_value', 'hold_stiffness', 'resync_time_s'}
 PARAMETER_DOCS = {
     'leader_stale_periods': 'an integer >= 1 (control periods)',
     'wrench_stale_periods': 'an integer >= 1 (control periods)',
@@ -52,6 +60,8 @@ PARAMETER_DOCS = {
     'force_release_ratio': 'a number in (0, 1)',
     'hold_stiffness': 'a finite number >= 0 [1/s^2]',
     'hold_damping': 'a finite positive number [1/s]',
+    'resync_after_periods': 'an integer >= 1 (control periods)',
+    'resync_time_s': 'a finite number >= 0 [s] (0 disables the resynchronization blend)',
 }
 """What each safety parameter accepts (the text of the validation error)."""
 PARAMETER_RANGES: dict[str, tuple[float, float | None]] = {
@@ -65,6 +75,8 @@ PARAMETER_RANGES: dict[str, tuple[float, float | None]] = {
     'force_release_ratio': (0.0, 1.0),
     'hold_stiffness': (0.0, None),
     'hold_damping': (0.0, None),
+    'resync_after_periods': (1, None),
+    'resync_time_s': (0.0, None),
 }
 """The closed interval (low, high; None = unbounded) that contains every valid value of each safety
 parameter: the ROS descriptor's range. Where :data:`PARAMETER_DOCS` excludes an end (``> 0``, ``< 1``)

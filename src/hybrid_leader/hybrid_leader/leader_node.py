@@ -16,6 +16,11 @@ Parameters (read-only, validated at start-up; unknown ones are refused; ``docs/p
     ``clock_mode`` (string)     'lockstep' (default) or 'realtime' (act on the newest state only)
     ``joint_name_prefix``       expected joint names ``<prefix>1..6``; '' (default) = '<namespace>_joint_'
                                 ('leader_joint_' at the root namespace)
+    ``reference_pause_after_periods`` (int)  realtime: a gap of more than this many periods between two
+                                answered states (the plant held the arm: a stall) pauses X_d(t) for the
+                                gap, so the reference resumes where the arm was held
+                                (:mod:`hybrid_leader.reference_clock`); default 10 = the plant's
+                                ``command_timeout_periods``; 0 never pauses
 
 Topics (relative, i.e. in the leader's namespace; specified in :mod:`hybrid_common.graph`)
     sub ``joint_states``   sensor_msgs/JointState of the leader plant, stamped t_k
@@ -27,7 +32,8 @@ Topics (relative, i.e. in the leader's namespace; specified in :mod:`hybrid_comm
                            (:mod:`hybrid_common.loop_timing`), about once a second
 
 The controller tracks X_d(t_k) with t_k = k T taken from the state's stamp (k exact, see
-:mod:`hybrid_common.stamps`). Every state is answered once, in stamp order; a state that is not newer
+:mod:`hybrid_common.stamps`); realtime, less the gaps it paused for (``reference_pause_after_periods``,
+counted in ``reference_pauses``). Every state is answered once, in stamp order; a state that is not newer
 than the last one answered, more than 10 periods ahead of the newest accepted one, or malformed
 (see ``hybrid_common.validation``; reordered joint names are reordered) is dropped and counted per reason
 (``dropped``, ``dropped_by_reason``). ``saturated`` counts the steps in which a joint torque was clipped.
@@ -61,11 +67,12 @@ from hybrid_common.ros2_control import (
     broadcast_vectors,
     commands_topic,
 )
-from hybrid_common.stamps import period_ns, stamp_to_ns, step_time
+from hybrid_common.stamps import period_ns, stamp_to_ns
 from hybrid_common.validation import MessageError, all_finite
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
+from hybrid_leader.reference_clock import DEFAULT_PAUSE_AFTER_PERIODS, ReferenceClock
 from hybrid_leader.tracking import LeaderSetup, TrackingController, load_leader_setup
 
 
@@ -89,6 +96,14 @@ class LeaderNode(CountsDrops, FlushesLoopTiming, ManagedNode):
             self, 'effort_controller', DEFAULT_EFFORT_CONTROLLER, 'ros2_control: the JointGroupEffortController name'
         )
         self.scenario_file, self.clock_mode, self.prefix, self.arm = declare_graph_node(self, 'leader')
+        self.reference_pause_after_periods = declare(
+            self,
+            'reference_pause_after_periods',
+            DEFAULT_PAUSE_AFTER_PERIODS,
+            'realtime: a gap of more than this many periods between answered states (the plant held the arm) '
+            'pauses X_d(t) for the gap; 0 never pauses',
+            value_range=(0, 1_000_000),
+        )
         require(
             self.interface_profile in INTERFACE_PROFILES,
             'interface_profile',
@@ -103,6 +118,7 @@ class LeaderNode(CountsDrops, FlushesLoopTiming, ManagedNode):
         self.controller: TrackingController | None = None
         self._drops = DropCounter(self.get_logger())
         self._states: StateInput | None = None
+        self._reference_clock: ReferenceClock | None = None
         self._sub: Any = None
         self._pub: Any = None
         self._pending: JointState | None = None  # lockstep, inactive: the newest state not answered yet
@@ -123,6 +139,8 @@ class LeaderNode(CountsDrops, FlushesLoopTiming, ManagedNode):
         self.controller = TrackingController(ArmModel(scenario.robot), scenario.trajectory, scenario.gains)
         self._drops = DropCounter(self.get_logger())
         self._states = StateInput(period_ns(self.period), realtime, self.joint_names, self._drops)
+        pause_after = self.reference_pause_after_periods if realtime else 0  # lockstep answers every state
+        self._reference_clock = ReferenceClock(self.period, pause_after)
         self.saturated = 0
         self._timing = LoopTimingPublisher(self, CONTROLLER_FIELDS, CONTROLLER_LOOP_TIMING) if realtime else None
         if self.interface_profile == 'ros2_control':
@@ -160,7 +178,23 @@ class LeaderNode(CountsDrops, FlushesLoopTiming, ManagedNode):
         if self._pub is not None:
             self.destroy_lifecycle_publisher(self._pub)
             self._pub = None
-        self.controller = self._states = self._pending = None
+        self.controller = self._states = self._pending = self._reference_clock = None
+
+    @property
+    def reference_pauses(self) -> int:
+        """The gaps X_d was paused for (realtime stalls)."""
+        return self._reference_clock.pauses if self._reference_clock is not None else 0
+
+    def _reference_time(self, k: int) -> float:
+        """The time X_d is sampled at for the state of step ``k``."""
+        clock = self._reference_clock
+        assert clock is not None  # configured
+        if clock.pause_after_periods and k - clock.last_k > clock.pause_after_periods and clock.last_k >= 0:
+            self.get_logger().warning(
+                f'no state answered from step {clock.last_k} to {k}: the plant held the arm; X_d(t) paused '
+                f'for the gap ({k - clock.last_k - 1} periods)'
+            )
+        return clock.time(k)
 
     @property
     def last_k(self) -> int:
@@ -180,7 +214,7 @@ class LeaderNode(CountsDrops, FlushesLoopTiming, ManagedNode):
         if state is None:
             return
         k, q, qd = state
-        tau, clipped = saturate(controller.compute(step_time(k, self.period), q, qd), self.limits)
+        tau, clipped = saturate(controller.compute(self._reference_time(k), q, qd), self.limits)
         self.saturated += clipped
         if not all_finite(tau):
             self._drops('non_finite', f'step {k}: the tracking law gave a non-finite torque; no command')
@@ -219,7 +253,7 @@ class LeaderNode(CountsDrops, FlushesLoopTiming, ManagedNode):
             self._drops(exc.reason, str(exc))
             return
         tau, clipped = saturate(
-            controller.compute(step_time(k, self.period), fields['position'], fields['velocity']), self.limits
+            controller.compute(self._reference_time(k), fields['position'], fields['velocity']), self.limits
         )
         self.saturated += clipped
         if not all_finite(tau):
