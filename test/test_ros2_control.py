@@ -188,7 +188,12 @@ class Node_start:
             self._pub.publish(self._clock())
 
 
-@pytest.mark.flaky(reruns=2)  # wall-clock realtime on a shared machine (stall-proof realtime is issue 15)
+# Wall-clock realtime, five nodes on one single-threaded executor in pytest's process: 8 runs on an idle
+# machine (2026-12-16) gave mean |F| 14.9-15.1 N and xy 0.4-0.9 mm in 5, but 13.1-13.7 N / 2.0-2.5 mm and
+# once 17.6 N / 24 mm in the runs where the executor came round a third less often (host contention: the
+# samples per second fell with them). Bounds: 3 N and 10 mm, a follower on a broken profile (wrong joint
+# order, no wrench) is off by far more; rerun up to twice before failing.
+@pytest.mark.flaky(reruns=2)
 def test_follower_on_the_ros2_control_profile_tracks_and_regulates_force(context, tmp_path) -> None:
     """The whole loop on ros2_control's conventions (broadcaster joint_states and wrench, Float64MultiArray
     efforts, estimated leader q̈) presses 15 N and follows the leader as the loop on our own topics does
@@ -204,5 +209,5 @@ def test_follower_on_the_ros2_control_profile_tracks_and_regulates_force(context
     result = _run_realtime(context, 'ros2_control', 4.0)
     assert reference == pytest.approx(-15.0, abs=0.2)
     assert result['samples'] > 20, result
-    assert result['force_z'] == pytest.approx(reference, abs=2.0), result  # mean F on the table, 15 N down
-    assert result['xy_error'] < 5e-3, result  # mean distance to the leader's tool (latency at 0.09 m/s)
+    assert result['force_z'] == pytest.approx(reference, abs=3.0), result  # mean F on the table, 15 N down
+    assert result['xy_error'] < 10e-3, result  # mean distance to the leader's tool (latency at 0.09 m/s)
