@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 from hybrid_common.validation import (
     DROP_REASONS,
+    REANCHOR_STREAK,
     MessageError,
     StepReference,
     check_frame,
@@ -84,6 +85,33 @@ def test_step_reference_lockstep_and_realtime():
     assert rt.current(1_000 + 3 * PERIOD_NS) == 8  # extrapolated on the wall clock
     rt.observe(7, now_ns=1_000 + 3 * PERIOD_NS)  # behind the estimate: the anchor stays
     assert rt.current(1_000 + 3 * PERIOD_NS) == 8
+
+
+def test_a_late_anchor_is_corrected_by_an_honest_stream_but_not_by_stray_future_stamps():
+    """The first accepted state arrived 20 periods late; the honest states after it all look 20 ahead."""
+    rt = StepReference(PERIOD_NS, realtime=True)
+    rt.observe(0, now_ns=20 * PERIOD_NS)  # step 0, seen at t_20
+    rejected = []
+    for k in range(21, 21 + REANCHOR_STREAK + 3):  # then every state on time
+        try:
+            rt.check_future(k, k * PERIOD_NS, max_lead=10)
+        except MessageError as exc:
+            rejected.append((k, exc.reason))
+        else:
+            rt.observe(k, k * PERIOD_NS)
+    assert rejected == [(k, 'stamp_future') for k in range(21, 21 + REANCHOR_STREAK - 1)]
+    assert rt.reanchors == 1 and rt.current(30 * PERIOD_NS) == 30
+    honest = StepReference(PERIOD_NS, realtime=True)
+    honest.observe(0, now_ns=0)
+    for k in range(1, 100):  # an honest stream with a forged future stamp after each state
+        honest.check_future(k, k * PERIOD_NS, max_lead=10)
+        honest.observe(k, k * PERIOD_NS)
+        assert reason_of(honest.check_future, k + 100_000, k * PERIOD_NS, 10) == 'stamp_future'
+    assert honest.reanchors == 0 and honest.current(99 * PERIOD_NS) == 99
+    lock = StepReference(PERIOD_NS, realtime=False)  # lockstep never re-anchors
+    lock.observe(0)
+    for _ in range(2 * REANCHOR_STREAK):
+        assert reason_of(lock.check_future, 50, 0, 10) == 'stamp_future'
 
 
 def test_frames_and_wrench():

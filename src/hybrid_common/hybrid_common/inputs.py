@@ -94,14 +94,8 @@ class StateInput:
 
     def accept(self, msg: JointState) -> tuple[int, np.ndarray, np.ndarray] | None:
         try:
-            k = step_of(
-                stamp_to_ns(msg.header.stamp),
-                self.period_ns,
-                'joint_states',
-                last=self.last_k,
-                reference=self._reference.current(time.monotonic_ns()),
-                max_lead=MAX_LEAD_PERIODS,
-            )
+            k = step_of(stamp_to_ns(msg.header.stamp), self.period_ns, 'joint_states', last=self.last_k)
+            self._reference.check_future(k, time.monotonic_ns(), MAX_LEAD_PERIODS, 'joint_states')
             q, qd = joint_state_vectors(msg, self.joint_names, ('position', 'velocity'))
         except MessageError as exc:
             self._drops.exc(exc)

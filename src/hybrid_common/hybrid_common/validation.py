@@ -197,6 +197,11 @@ def step_of(
     return k
 
 
+REANCHOR_STREAK = 5
+"""Consecutive ``stamp_future`` rejections with one lead (within a period) that re-anchor a realtime
+:class:`StepReference`: a stream, not a stray stamp, so the anchor came late."""
+
+
 class StepReference:
     """The receiver's estimate of the current control step, for the ``stamp_future`` check.
 
@@ -204,6 +209,13 @@ class StepReference:
     more than a step). ``realtime``: the newest accepted step extrapolated on the monotonic clock
     (``now_ns``, e.g. ``time.monotonic_ns()``) at one step per period. Until the first accepted
     message there is no reference (the first message anchors it). Pure: the caller passes the time.
+
+    Realtime, a first message that arrived late (a receiver busy starting up) anchors the estimate that
+    much behind, and every honest message after it then looks more than ``max_lead`` ahead, for good
+    (seen in a CI-like run: a leader controller anchored 20 periods late dropped every state). So
+    :meth:`check_future` re-anchors on :data:`REANCHOR_STREAK` rejections in a row, in non-decreasing step
+    order, that agree on their lead within one period; a message that passes resets the count, so stray or
+    forged future stamps among an honest stream never move it.
     """
 
     def __init__(self, period_ns: int, realtime: bool) -> None:
@@ -211,6 +223,10 @@ class StepReference:
         self.realtime = realtime
         self._k: int | None = None
         self._at: int = 0
+        self._streak = 0  # consecutive future rejections with one lead
+        self._lead = 0
+        self._streak_k = -1
+        self.reanchors = 0
 
     def current(self, now_ns: int = 0) -> int | None:
         if self._k is None:
@@ -224,6 +240,28 @@ class StepReference:
         current = self.current(now_ns)
         if current is None or k > current:
             self._k, self._at = int(k), int(now_ns)
+
+    def check_future(self, k: int, now_ns: int, max_lead: int, what: str = 'stamp') -> None:
+        """``stamp_future`` if step ``k`` is more than ``max_lead`` ahead of :meth:`current` (none before
+        the first accepted message), unless it completes a streak that re-anchors (see the class)."""
+        current = self.current(now_ns)
+        if current is None or k <= current + max_lead:
+            self._streak = 0
+            return
+        lead = k - current
+        if self.realtime and self._streak and abs(lead - self._lead) <= 1 and k >= self._streak_k:
+            self._streak += 1
+        else:
+            self._streak, self._lead = 1, lead
+        self._streak_k = k
+        if self.realtime and self._streak >= REANCHOR_STREAK:
+            self._k, self._at = int(k), int(now_ns)
+            self._streak = 0
+            self.reanchors += 1
+            return
+        raise MessageError(
+            'stamp_future', f'{what}: step {k} is more than {max_lead} periods ahead of the current step {current}'
+        )
 
 
 # --- frames and wrenches -----------------------------------------------------------------------

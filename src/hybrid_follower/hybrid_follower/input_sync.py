@@ -157,9 +157,7 @@ class InputSynchroniser:
         (``alive``): the watchdog must not keep an input stale because its samples arrive just after the
         step they belong to was computed without them."""
         ns = k * self.period_ns
-        step_of(
-            ns, self.period_ns, what, reference=self._reference.current(now_ns), max_lead=self.params.max_lead_periods
-        )
+        self._reference.check_future(k, now_ns, self.params.max_lead_periods, what)
         try:
             step_of(
                 ns,

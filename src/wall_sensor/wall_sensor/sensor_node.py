@@ -94,14 +94,8 @@ class RawWrenchInput:
 
     def accept(self, msg: WrenchStamped) -> tuple[int, np.ndarray] | None:
         try:
-            k = step_of(
-                stamp_to_ns(msg.header.stamp),
-                self.period_ns,
-                FT_SENSOR_RAW.name,
-                last=self.last_k,
-                reference=self._reference.current(time.monotonic_ns()),
-                max_lead=MAX_LEAD_PERIODS,
-            )
+            k = step_of(stamp_to_ns(msg.header.stamp), self.period_ns, FT_SENSOR_RAW.name, last=self.last_k)
+            self._reference.check_future(k, time.monotonic_ns(), MAX_LEAD_PERIODS, FT_SENSOR_RAW.name)
             raw = valid_wrench(wrench_vector(msg.wrench), msg.header.frame_id, self.frame_id, FT_SENSOR_RAW.name)
         except MessageError as exc:
             self._drops.exc(exc)
