@@ -43,3 +43,35 @@ def context():
         yield ctx
     finally:
         ctx.try_shutdown()
+
+
+REALTIME_TEST_PRIORITY = 50
+"""SCHED_FIFO priority of the in-process realtime tests (:func:`realtime_priority`), as ``--rt-priority``."""
+
+
+def _set_scheduler(policy: int, priority: int) -> bool:
+    """Every thread of this process (pytest's, the middleware's) to ``policy``; False if refused."""
+    try:
+        for tid in os.listdir('/proc/self/task'):
+            try:
+                os.sched_setscheduler(int(tid), policy, os.sched_param(priority))
+            except ProcessLookupError:
+                pass  # the thread ended meanwhile
+    except (PermissionError, AttributeError, OSError):
+        return False
+    return True
+
+
+@pytest.fixture
+def realtime_priority():
+    """Run the test's in-process realtime graph under SCHED_FIFO (every thread of the process, as a realtime
+    deployment runs its nodes), back to normal scheduling afterwards. Without the privilege the test runs at
+    normal priority. Why: five nodes on one executor at normal priority get a third of a core on a machine
+    kept busy by other work (the loaded suite, issue 15), and a wall-clock loop then measures the machine,
+    not the nodes (a loaded run: mean |F| 31 N and 187 mm behind the leader for F_d 15 N)."""
+    raised = _set_scheduler(os.SCHED_FIFO, REALTIME_TEST_PRIORITY)
+    try:
+        yield raised
+    finally:
+        if raised:
+            _set_scheduler(os.SCHED_OTHER, 0)

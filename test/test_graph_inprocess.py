@@ -334,7 +334,7 @@ def test_nodes_refuse_to_start_with_bad_parameters(context):
 # 8 idle and 3 of 4 with both cores kept busy by scripts/cpu_load.py. Rerun once before failing
 # (pytest-rerunfailures, in the lock).
 @pytest.mark.flaky(reruns=1)
-def test_realtime_graph_runs(context):
+def test_realtime_graph_runs(context, realtime_priority):
     """Smoke test of clock_mode realtime: both plants tick on the wall clock, the controllers keep up.
 
     Uses the extra scenario circle_step_near (no pi-rad initial reorientation): with the thesis's X(0),

@@ -179,7 +179,7 @@ def test_inactive_leader_answers_nothing_and_activation_answers_the_newest_state
 
 
 @pytest.mark.flaky(reruns=1)  # wall-clock timing on a shared machine (as test_graph_inprocess's realtime test)
-def test_inactive_follower_in_realtime_commands_nothing_while_the_plant_holds(context):
+def test_inactive_follower_in_realtime_commands_nothing_while_the_plant_holds(context, realtime_priority):
     scen = Parameter('scenario_file', value=str(REALTIME_SCENARIO))
     realtime = Parameter('clock_mode', value='realtime')
     follower_plant = PlantNode(context=context, namespace='follower', parameter_overrides=[scen, realtime])

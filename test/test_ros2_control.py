@@ -188,13 +188,13 @@ class Node_start:
             self._pub.publish(self._clock())
 
 
-# Wall-clock realtime, five nodes on one single-threaded executor in pytest's process: 8 runs on an idle
-# machine (2026-12-16) gave mean |F| 14.9-15.1 N and xy 0.4-0.9 mm in 5, but 13.1-13.7 N / 2.0-2.5 mm and
-# once 17.6 N / 24 mm in the runs where the executor came round a third less often (host contention: the
-# samples per second fell with them). Bounds: 3 N and 10 mm, a follower on a broken profile (wrong joint
-# order, no wrench) is off by far more; rerun up to twice before failing.
+# Wall-clock realtime, five nodes on one single-threaded executor in pytest's process, under SCHED_FIFO
+# (conftest.realtime_priority): 8 runs at normal priority on an idle machine (2026-12-16) gave mean |F|
+# 14.9-15.1 N and xy 0.4-0.9 mm in 5, but 13.1-13.7 N / 2.0-2.5 mm and once 17.6 N / 24 mm in the runs where
+# the executor came round a third less often; under full CPU load 31 N / 187 mm. Bounds: 3 N and 10 mm, a
+# follower on a broken profile (wrong joint order, no wrench) is off by far more; rerun up to twice.
 @pytest.mark.flaky(reruns=2)
-def test_follower_on_the_ros2_control_profile_tracks_and_regulates_force(context, tmp_path) -> None:
+def test_follower_on_the_ros2_control_profile_tracks_and_regulates_force(context, tmp_path, realtime_priority) -> None:
     """The whole loop on ros2_control's conventions (broadcaster joint_states and wrench, Float64MultiArray
     efforts, estimated leader q̈) presses 15 N and follows the leader as the loop on our own topics does
     (the headless loop, which the lockstep graph reproduces bit for bit: test_graph_*)."""
