@@ -51,12 +51,10 @@ REALTIME_TEST_PRIORITY = 50
 
 def _set_scheduler(policy: int, priority: int) -> bool:
     """Every thread of this process (pytest's, the middleware's) to ``policy``; False if refused."""
+    from hybrid_common.node_runner import set_process_scheduler
+
     try:
-        for tid in os.listdir('/proc/self/task'):
-            try:
-                os.sched_setscheduler(int(tid), policy, os.sched_param(priority))
-            except ProcessLookupError:
-                pass  # the thread ended meanwhile
+        set_process_scheduler(policy, priority)
     except (PermissionError, AttributeError, OSError):
         return False
     return True

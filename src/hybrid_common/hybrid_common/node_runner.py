@@ -19,6 +19,16 @@ from hybrid_common.parameters import ParameterError, one_line
 from hybrid_common.start_barrier import join_start_barrier
 
 
+def set_process_scheduler(policy: int, priority: int) -> None:
+    """Every thread of this process (the executor's and the middleware's) to ``policy`` at ``priority``, as
+    ``chrt`` would; raises OSError (PermissionError without the privilege)."""
+    for tid in os.listdir('/proc/self/task'):
+        try:
+            os.sched_setscheduler(int(tid), policy, os.sched_param(priority))
+        except ProcessLookupError:
+            pass  # the thread ended meanwhile
+
+
 def tune_process(logger: Any) -> None:
     """Once the node is built: freeze the heap for the garbage collector, optionally SCHED_FIFO.
 
@@ -41,11 +51,7 @@ def tune_process(logger: Any) -> None:
     if not 1 <= priority <= 99:
         raise ParameterError(f'{RT_PRIORITY_ENV}: expected an integer 0..99 (0 = normal scheduling), got {value!r}')
     try:
-        for tid in os.listdir('/proc/self/task'):
-            try:
-                os.sched_setscheduler(int(tid), os.SCHED_FIFO, os.sched_param(priority))
-            except ProcessLookupError:
-                pass  # the thread ended meanwhile
+        set_process_scheduler(os.SCHED_FIFO, priority)
     except (PermissionError, AttributeError, OSError) as exc:
         logger.warning(f'{RT_PRIORITY_ENV}={priority}: cannot switch to SCHED_FIFO ({exc}); normal scheduling')
         return

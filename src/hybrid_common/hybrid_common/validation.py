@@ -259,9 +259,7 @@ class StepReference:
             self._streak = 0
             self.reanchors += 1
             return
-        raise MessageError(
-            'stamp_future', f'{what}: step {k} is more than {max_lead} periods ahead of the current step {current}'
-        )
+        step_of(k * self.period_ns, self.period_ns, what, reference=current, max_lead=max_lead)  # raises stamp_future
 
 
 # --- frames and wrenches -----------------------------------------------------------------------

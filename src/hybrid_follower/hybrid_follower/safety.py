@@ -256,10 +256,10 @@ class SafeController:
         """Start the blend from the last synchronized leader pose to the leader's (the node calls it after a
         gap in its own steps; :meth:`step` after a long leader hold). No-op before any synchronized pose or
         with ``resync_time_s`` 0."""
-        p = self.params
-        steps = round(p.resync_time_s / (self.period or 0.01))
+        period = self.period or 0.01  # unset: the default control period (as for the comparison laws)
+        steps = round(self.params.resync_time_s / period)
         if steps >= 1 and self.leader_hold is not None:
-            self.resynchronization = Resynchronization(self.leader_hold.pose, steps, self.period or 0.01)
+            self.resynchronization = Resynchronization(self.leader_hold.pose, steps, period)
             self.resyncs += 1
 
     def joint_hold(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:

@@ -189,12 +189,14 @@ class LeaderNode(CountsDrops, FlushesLoopTiming, ManagedNode):
         """The time X_d is sampled at for the state of step ``k``."""
         clock = self._reference_clock
         assert clock is not None  # configured
-        if clock.pause_after_periods and k - clock.last_k > clock.pause_after_periods and clock.last_k >= 0:
+        last_k, pauses = clock.last_k, clock.pauses
+        t = clock.time(k)
+        if clock.pauses != pauses:
             self.get_logger().warning(
-                f'no state answered from step {clock.last_k} to {k}: the plant held the arm; X_d(t) paused '
-                f'for the gap ({k - clock.last_k - 1} periods)'
+                f'no state answered from step {last_k} to {k}: the plant held the arm; X_d(t) paused '
+                f'for the gap ({k - last_k - 1} periods)'
             )
-        return clock.time(k)
+        return t
 
     @property
     def last_k(self) -> int:
