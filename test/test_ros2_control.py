@@ -115,99 +115,179 @@ def rclpy_node(context):
     return Node('ros2_control_probe', context=context)
 
 
-def _run_realtime(context, profile: str, seconds: float, scenario: str = 'robots/ur5_table_circle') -> dict[str, float]:
-    """A realtime run of ``scenario`` in one process on ``profile``: the follower's mean contact force and
-    distance to the leader's tool over the second half."""
-    from arm_sim.clock_node import LockstepClock
-    from arm_sim.plant_node import PlantNode
-    from hybrid_follower.follower_node import FollowerNode
-    from hybrid_leader.leader_node import LeaderNode
-    from rclpy.executors import SingleThreadedExecutor
-    from rclpy.parameter import Parameter
-    from wall_sensor.sensor_node import WallSensorNode
+REALTIME_STEPS = 400
+"""The process graph's run: 4 s at 100 Hz, the settled second half measured."""
 
-    common = [Parameter('scenario_file', value=scenario), Parameter('clock_mode', value='realtime')]
-    rc = [Parameter('interface_profile', value=profile)]
-    estimated = [Parameter('leader_acceleration', value='estimated')]
-    nodes = [
-        PlantNode(context=context, namespace='leader', parameter_overrides=common + rc),
-        PlantNode(context=context, namespace='follower', parameter_overrides=common + rc),
-        LeaderNode(context=context, namespace='leader', parameter_overrides=common + rc),
-        FollowerNode(context=context, parameter_overrides=common + rc + estimated),
-    ]
-    if profile == 'native':
-        nodes.append(WallSensorNode(context=context, namespace='follower', parameter_overrides=common))
-    start = Node_start(context)
-    executor = SingleThreadedExecutor(context=context)
-    for node in [*nodes, start.node]:
-        executor.add_node(node)
-    leader_plant, follower_plant = nodes[0], nodes[1]
-    try:
-        deadline = time.monotonic() + SPIN_DEADLINE_S
-        while leader_plant._timer is None and time.monotonic() < deadline:  # the start signal, once all are up
-            executor.spin_once(timeout_sec=0.05)
-            start.kick(
-                ready=follower_plant.count_subscribers('/clock') > 0 and leader_plant.count_subscribers('/clock') > 0
-            )
-        assert leader_plant._timer is not None, 'the plants never started'
-        begin = time.monotonic()
-        plant, model, leader = follower_plant.plant, follower_plant.model, leader_plant.plant
-        data, leader_data = model.new_data(), leader_plant.model.new_data()
-        forces, errors = [], []
-        contact = (
-            plant.contact_wrench if hasattr(plant, 'sensor_wrench') else lambda: plant.contact_wrench(plant.q, plant.qd)
+
+class BroadcastRecord:
+    """What a probe got from one arm's broadcaster-style ``joint_states``: (q, q̇) of ``joints`` per stamp step
+    k (any joint order, extras ignored), and the wall-clock (monotonic) origin of the arm's step grid: the
+    earliest receive time minus k T over every message, the instant of step 0 plus the smallest latency."""
+
+    def __init__(self, node, topic: str, joints: list[str], period: float) -> None:
+        from rclpy.qos import QoSProfile, ReliabilityPolicy
+        from sensor_msgs.msg import JointState
+
+        self.states: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        self.origin_s = float('inf')
+        self._topic, self._joints, self._period = topic, joints, period
+        # every sample of the run kept (reliable, deep): a probe that spins late still loses none
+        qos = QoSProfile(depth=2 * REALTIME_STEPS, reliability=ReliabilityPolicy.RELIABLE)
+        node.create_subscription(JointState, topic, self._keep, qos)
+
+    def _keep(self, msg) -> None:
+        from hybrid_common.stamps import step_index
+
+        received = time.monotonic()
+        k = step_index(msg.header.stamp, self._period)
+        out = broadcast_vectors(
+            list(msg.name), {'position': msg.position, 'velocity': msg.velocity}, self._joints, self._topic
         )
-        while time.monotonic() - begin < seconds:
-            executor.spin_once(timeout_sec=0.02)
-            if time.monotonic() - begin > seconds / 2:  # the settled half: sample the plants as they are
-                forces.append(contact()[2])
-                _, tool = model.flange_pose(data, plant.q)
-                _, leader_tool = leader_plant.model.flange_pose(leader_data, leader.q)
-                errors.append(np.linalg.norm(tool[:2] - leader_tool[:2]))
-        return {'force_z': float(np.mean(forces)), 'xy_error': float(np.mean(errors)), 'samples': len(forces)}
+        self.states[k] = (out['position'], out['velocity'])
+        self.origin_s = min(self.origin_s, received - k * self._period)
+
+
+def _record_process_graph(context, tmp_path, sim, scenario: str) -> tuple[BroadcastRecord, BroadcastRecord]:
+    """The four nodes on the ros2_control profile, each its own process (as a deployment runs them) under
+    SCHED_FIFO :data:`conftest.REALTIME_TEST_PRIORITY` (refused: a warning, normal priority), started by one
+    /clock signal once that writer has matched both plants; the plants stop after :data:`REALTIME_STEPS`
+    and must exit 0 (not diverged). Returns what the two broadcasters published, (q, q̇) per stamp step k:
+    (leader, follower)."""
+    from conftest import REALTIME_TEST_PRIORITY
+    from hybrid_bringup.graph_runner import ros_command
+    from hybrid_bringup.processes import GraphRun, NodeProcess, isolated_env
+    from hybrid_common.loop_timing import RT_PRIORITY_ENV
+    from rclpy.executors import SingleThreadedExecutor
+    from rosgraph_msgs.msg import Clock
+
+    common = {'scenario_file': scenario, 'clock_mode': 'realtime', 'interface_profile': 'ros2_control'}
+    plant = {**common, 'steps': REALTIME_STEPS}
+    commands = [
+        ('/leader/plant', ros_command('arm_sim.plant_node', 'leader', {**plant, 'arm': 'leader'}, 'plant')),
+        ('/follower/plant', ros_command('arm_sim.plant_node', 'follower', {**plant, 'arm': 'follower'}, 'plant')),
+        ('/leader/controller', ros_command('hybrid_leader.leader_node', 'leader', common, 'controller')),
+        (
+            '/follower/controller',
+            ros_command(
+                'hybrid_follower.follower_node',
+                'follower',
+                {**common, 'leader_acceleration': 'estimated', 'follower_namespace': 'follower'},
+                'controller',
+            ),
+        ),
+    ]
+    processes = [
+        NodeProcess(name, argv, tmp_path / f'{name.strip("/").replace("/", "_")}.log') for name, argv in commands
+    ]
+    env = isolated_env(int(os.environ['ROS_DOMAIN_ID']))
+    env[RT_PRIORITY_ENV] = str(REALTIME_TEST_PRIORITY)
+    period = sim.scenario.control_period
+    probe = rclpy_node(context)
+    leader = BroadcastRecord(probe, '/leader/joint_states', list(sim.leader_model.joint_names), period)
+    follower = BroadcastRecord(probe, '/follower/joint_states', list(sim.plant_model.joint_names), period)
+    start = probe.create_publisher(Clock, '/clock', 10)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(probe)
+    run = GraphRun(processes, env)
+    wanted = {  # topic -> (publishers, subscribers) every node of the loop adds, the probe's included
+        '/clock': (1, 2),
+        '/leader/joint_states': (1, 3),  # the leader controller, the follower controller, the probe
+        '/follower/joint_states': (1, 2),
+        '/follower/force_torque_sensor_broadcaster/wrench': (1, 1),
+        '/leader/effort_controller/commands': (1, 1),
+        '/follower/effort_controller/commands': (1, 1),
+    }
+
+    def missing() -> list[str]:
+        return [
+            t
+            for t, (pubs, subs) in wanted.items()
+            if probe.count_publishers(t) < pubs or probe.count_subscribers(t) < subs
+        ]
+
+    def ended() -> str:
+        return '; '.join(
+            f'{p.name} {p.how_it_ended()}: {p.tail(5)}' for p in processes if p.returncode() not in (None, 0)
+        )
+
+    try:
+        run.start()
+        deadline = time.monotonic() + 60.0  # four interpreters importing pinocchio on a loaded machine
+        # the one start signal, once this writer has matched both plants (its own count, not the graph's
+        # view: a plant that gets it later starts later, and its steps are then offset from the other's)
+        while (missing() or start.get_subscription_count() < 2) and not ended() and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.05)
+        assert not missing() and not ended(), f'the graph never formed: missing {missing()}; {ended()}'
+        assert start.get_subscription_count() == 2, 'the plants never matched the start signal'
+        start.publish(Clock())
+        while not (leader.states and follower.states) and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.05)
+        assert leader.states and follower.states, 'the plants never started'
+        deadline = time.monotonic() + 3 * REALTIME_STEPS * period + 10.0
+        last = REALTIME_STEPS - 1
+        plants = [p for p in processes if p.name.endswith('/plant')]
+        while not (last in leader.states and last in follower.states) and not ended() and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.05)
+        while any(p.returncode() is None for p in plants) and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.05)  # a plant exits 0 after its last period (1 if it diverged)
     finally:
         executor.shutdown()
-        for node in [*nodes, start.node]:
-            node.destroy_node()
-    _ = LockstepClock  # the graph's coordinator is not needed: one process, one start signal
+        probe.destroy_node()
+        codes = run.stop()
+    assert codes['/leader/plant'] == 0 and codes['/follower/plant'] == 0, (codes, ended())
+    return leader, follower
 
 
-class Node_start:
-    """Publishes the /clock start signal (what the coordinator's start_only mode does) until the plants run."""
+def _settled_half(sim, leader: BroadcastRecord, follower: BroadcastRecord) -> dict[str, float]:
+    """Mean follower contact F_z (the plant's own contact model at the published (q, q̇)) and distance of its
+    tool to the leader's in the table plane at the same instant, over the follower's steps of the second half.
 
-    def __init__(self, context) -> None:
-        from rclpy.node import Node
-        from rosgraph_msgs.msg import Clock
+    Same instant: follower step k with leader step k + offset, offset = the two grids' origins apart in
+    periods. One start signal starts both plants, but a plant that has not matched the signal's writer from
+    its own side yet gets it later, by the writer's repair (only a graph run's start barrier waits for both
+    sides). Measured with the probe at normal priority under the SCHED_FIFO nodes: 3 runs of 8 started 10-15
+    periods apart; with the probe at their priority (:func:`conftest.realtime_priority`) 0-1 in 8 of 8."""
+    period = sim.scenario.control_period
+    offset = round((follower.origin_s - leader.origin_s) / period)
+    steps = [k for k in sorted(follower.states) if k >= REALTIME_STEPS // 2 and k + offset in leader.states]
+    data, leader_data = sim.plant_model.new_data(), sim.leader_model.new_data()
+    forces, errors = [], []
+    for k in steps:
+        q, qd = follower.states[k]
+        forces.append(sim.follower_plant.contact_wrench(q, qd)[2])
+        _, tool = sim.plant_model.flange_pose(data, q)
+        _, leader_tool = sim.leader_model.flange_pose(leader_data, leader.states[k + offset][0])
+        errors.append(np.linalg.norm(tool[:2] - leader_tool[:2]))
+    return {
+        'force_z': float(np.mean(forces)),
+        'xy_error': float(np.mean(errors)),
+        'samples': len(steps),
+        'start_offset_steps': offset,
+    }
 
-        self.node = Node('start_signal', context=context)
-        self._pub = self.node.create_publisher(Clock, '/clock', 10)
-        self._clock = Clock
 
-    def kick(self, ready: bool) -> None:
-        if ready:
-            self._pub.publish(self._clock())
-
-
-# Wall-clock realtime, five nodes on one single-threaded executor in pytest's process, under SCHED_FIFO
-# (conftest.realtime_priority): 8 runs at normal priority on an idle machine (2026-12-16) gave mean |F|
-# 14.9-15.1 N and xy 0.4-0.9 mm in 5, but 13.1-13.7 N / 2.0-2.5 mm and once 17.6 N / 24 mm in the runs where
-# the executor came round a third less often; under full CPU load 31 N / 187 mm. Bounds: 3 N and 10 mm, a
-# follower on a broken profile (wrong joint order, no wrench) is off by far more; rerun up to twice.
-@pytest.mark.flaky(reruns=2)
+# Wall-clock realtime, as a deployment runs it: a process per node on both cores under SCHED_FIFO, one start
+# signal for both plants, the arms compared at the same instant (_settled_half); the probe (this process) at
+# the nodes' priority: at normal priority, starved by them, it acknowledged their reliable samples late and
+# 2 runs of 19 had a node stalled for 310-320 ms (none in 14 at their priority). It replaced five nodes on one
+# executor in pytest's own process, which measured that executor's load more than the profile: alone, 5 of 8
+# idle runs within 1 mm and 3 at 2-24 mm; in the full suite (CI 2026-12-17, and a local suite run) |F| 24-28 N
+# and 20 mm, the follower controller without a state for 60 ms every second. Bounds 1 N and 3 mm: a broken
+# profile (wrong joint order, no wrench) is off by far more; one period of lag is 0.9 mm at 0.09 m/s.
 def test_follower_on_the_ros2_control_profile_tracks_and_regulates_force(context, tmp_path, realtime_priority) -> None:
     """The whole loop on ros2_control's conventions (broadcaster joint_states and wrench, Float64MultiArray
-    efforts, estimated leader q̈) presses 15 N and follows the leader as the loop on our own topics does
-    (the headless loop, which the lockstep graph reproduces bit for bit: test_graph_*)."""
+    efforts, estimated leader q̈), a process per node, presses 15 N and follows the leader as the loop on
+    our own topics does (the headless loop, which the lockstep graph reproduces bit for bit: test_graph_*)."""
     from hybrid_bringup.headless import HeadlessSimulation
     from hybrid_bringup.scenario import load_scenario
 
-    sim = HeadlessSimulation(
-        load_scenario('robots/ur5_table_circle').with_duration(4.0), leader_acceleration='estimated'
-    )
+    scenario = 'robots/ur5_table_circle'
+    sc = load_scenario(scenario)
+    sim = HeadlessSimulation(sc.with_duration(REALTIME_STEPS * sc.control_period), leader_acceleration='estimated')
     sim.run()
     reference = sim.follower_plant.contact_wrench(sim.follower_plant.q, sim.follower_plant.qd)[2]  # settled at 4 s
-    result = _run_realtime(context, 'ros2_control', 4.0)
+    result = _settled_half(sim, *_record_process_graph(context, tmp_path, sim, scenario))
     assert reference == pytest.approx(-15.0, abs=0.2)
-    assert result['samples'] > 20, result
-    assert result['force_z'] == pytest.approx(reference, abs=3.0), result  # mean F on the table, 15 N down
-    assert result['xy_error'] < 10e-3, result  # mean distance to the leader's tool (latency at 0.09 m/s)
+    assert result['samples'] > 0.8 * REALTIME_STEPS / 2, result  # nearly every step of the half, by stamp
+    assert result['force_z'] == pytest.approx(reference, abs=1.0), result  # mean F on the table, 15 N down
+    assert result['xy_error'] < 3e-3, result  # mean distance to the leader's tool, same step

@@ -105,7 +105,7 @@ def estimate_bag_bytes(steps: int, followers: int = 1) -> int:
     return int(2 * steps * (1300 + 2600 * followers)) + (1 << 20)
 
 
-def _ros(module: str, namespace: str | None, params: dict[str, Any], role: str) -> list[str]:
+def ros_command(module: str, namespace: str | None, params: dict[str, Any], role: str) -> list[str]:
     """The command line of a node: its module, namespace, node name (the ``role``) and parameters."""
     argv = [sys.executable, '-m', module, '--ros-args', '-r', f'__node:={role}']
     if namespace:
@@ -167,7 +167,7 @@ def _leader_processes(sf: str, logs: Path, mode: str, rt_steps: int) -> list[Nod
     return [
         NodeProcess(
             node_name(PLANT, ns),
-            _ros(
+            ros_command(
                 'arm_sim.plant_node',
                 ns,
                 {'scenario_file': sf, 'arm': 'leader', 'clock_mode': mode, 'steps': rt_steps},
@@ -177,7 +177,7 @@ def _leader_processes(sf: str, logs: Path, mode: str, rt_steps: int) -> list[Nod
         ),
         NodeProcess(
             node_name(CONTROLLER, ns),
-            _ros('hybrid_leader.leader_node', ns, {'scenario_file': sf, 'clock_mode': mode}, CONTROLLER),
+            ros_command('hybrid_leader.leader_node', ns, {'scenario_file': sf, 'clock_mode': mode}, CONTROLLER),
             _log(logs, CONTROLLER, ns),
         ),
     ]
@@ -188,7 +188,7 @@ def _follower_processes(sf: str, logs: Path, mode: str, rt_steps: int, ns: str) 
     return [
         NodeProcess(
             node_name(PLANT, ns),
-            _ros(
+            ros_command(
                 'arm_sim.plant_node',
                 ns,
                 {'scenario_file': sf, 'arm': 'follower', 'clock_mode': mode, 'steps': rt_steps},
@@ -198,12 +198,12 @@ def _follower_processes(sf: str, logs: Path, mode: str, rt_steps: int, ns: str) 
         ),
         NodeProcess(
             node_name(SENSOR, ns),
-            _ros('wall_sensor.sensor_node', ns, {'scenario_file': sf, 'clock_mode': mode}, SENSOR),
+            ros_command('wall_sensor.sensor_node', ns, {'scenario_file': sf, 'clock_mode': mode}, SENSOR),
             _log(logs, SENSOR, ns),
         ),
         NodeProcess(
             node_name(CONTROLLER, ns),
-            _ros(
+            ros_command(
                 'hybrid_follower.follower_node',
                 ns,
                 {'scenario_file': sf, 'follower_namespace': ns, 'leader_namespace': 'leader', 'clock_mode': mode},
@@ -223,7 +223,7 @@ def _clock_process(scenario: Scenario, logs: Path, mode: str, plants: list[str])
     """
     return NodeProcess(
         node_name(COORDINATOR),
-        _ros(
+        ros_command(
             'arm_sim.clock_node',
             None,
             {
