@@ -267,13 +267,14 @@ def _settled_half(sim, leader: BroadcastRecord, follower: BroadcastRecord) -> di
 
 
 # Wall-clock realtime, as a deployment runs it: a process per node on both cores under SCHED_FIFO, one start
-# signal for both plants, the arms compared at the same instant (_settled_half); the probe (this process) at
-# the nodes' priority: at normal priority, starved by them, it acknowledged their reliable samples late and
-# 2 runs of 19 had a node stalled for 310-320 ms (none in 14 at their priority). It replaced five nodes on one
-# executor in pytest's own process, which measured that executor's load more than the profile: alone, 5 of 8
-# idle runs within 1 mm and 3 at 2-24 mm; in the full suite (CI 2026-12-17, and a local suite run) |F| 24-28 N
-# and 20 mm, the follower controller without a state for 60 ms every second. Bounds 1 N and 3 mm: a broken
-# profile (wrong joint order, no wrench) is off by far more; one period of lag is 0.9 mm at 0.09 m/s.
+# signal for both plants, the arms compared at the same instant (_settled_half), and the probe (this process,
+# a reliable reader and the start signal's writer) at the nodes' priority: at normal priority, starved by
+# them, 2 runs of 19 had a node stalled for 310-320 ms, none of 14 at theirs (the cause not traced further).
+# It replaced five nodes on one executor in pytest's own process, which measured that executor's load more
+# than the profile: alone, 5 of 8 idle runs within 1 mm and 3 at 2-24 mm; in the full suite (CI 2026-12-17,
+# and a local suite run) |F| 24-28 N and 20 mm, the follower controller without a state for 60 ms every
+# second. Bounds 1 N and 3 mm: a broken profile (wrong joint order, no wrench) is off by far more; one
+# period of lag is 0.9 mm at 0.09 m/s.
 def test_follower_on_the_ros2_control_profile_tracks_and_regulates_force(context, tmp_path, realtime_priority) -> None:
     """The whole loop on ros2_control's conventions (broadcaster joint_states and wrench, Float64MultiArray
     efforts, estimated leader q̈), a process per node, presses 15 N and follows the leader as the loop on
