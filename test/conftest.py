@@ -73,3 +73,29 @@ def realtime_priority():
     finally:
         if raised:
             _set_scheduler(os.SCHED_OTHER, 0)
+
+
+def _threads_off_normal_scheduling() -> list[int]:
+    """Thread ids of this process whose policy is not SCHED_OTHER."""
+    out = []
+    for tid in os.listdir('/proc/self/task'):
+        try:
+            if os.sched_getscheduler(int(tid)) != os.SCHED_OTHER:
+                out.append(int(tid))
+        except (ProcessLookupError, PermissionError):
+            pass  # the thread ended meanwhile
+    return out
+
+
+@pytest.fixture(autouse=True)
+def normal_scheduling_after_the_test(request):
+    """After every test, every thread of pytest's process is back on SCHED_OTHER; a test that leaves one on
+    SCHED_FIFO (which would starve what runs next on a busy machine: a loaded suite run once sat 13 min in a
+    lockstep test with all 69 threads at FIFO 50, issue 15) errors, naming itself, and the threads are reset."""
+    yield
+    if not hasattr(os, 'sched_getscheduler'):
+        return
+    left = _threads_off_normal_scheduling()
+    if left:
+        _set_scheduler(os.SCHED_OTHER, 0)
+        pytest.fail(f'{request.node.nodeid} left {len(left)} threads of the test process off SCHED_OTHER: {left[:8]}')

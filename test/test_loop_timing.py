@@ -100,3 +100,33 @@ def test_rt_priority_switches_every_thread_or_warns():
         assert 'SCHED_FIFO priority 5' in res.stderr
     else:
         assert policies == str([os.SCHED_OTHER]) and 'cannot switch to SCHED_FIFO' in res.stderr, res.stderr
+
+
+def test_the_suite_guard_sees_a_thread_left_on_sched_fifo():
+    """conftest's after-every-test check finds one thread of this process on SCHED_FIFO among the others."""
+    import threading
+
+    from conftest import _threads_off_normal_scheduling
+
+    native: list[int] = []
+    started, stop = threading.Event(), threading.Event()
+
+    def worker() -> None:
+        native.append(threading.get_native_id())
+        started.set()
+        stop.wait(10.0)
+
+    thread = threading.Thread(target=worker, daemon=True)
+    thread.start()
+    assert started.wait(5.0)
+    try:
+        try:
+            os.sched_setscheduler(native[0], os.SCHED_FIFO, os.sched_param(1))
+        except PermissionError:
+            pytest.skip('no privilege to switch a thread to SCHED_FIFO here')
+        assert _threads_off_normal_scheduling() == native
+    finally:
+        os.sched_setscheduler(native[0], os.SCHED_OTHER, os.sched_param(0))
+        stop.set()
+        thread.join()
+    assert _threads_off_normal_scheduling() == []

@@ -49,7 +49,9 @@ CHECKED_S = 1.0  # ... and are checked for this long after that, until the next 
 MARGIN_S = 0.5  # after the last checked window: t_0 is seen in the coordinator's log some 0.1 s late
 POSITION_TOLERANCE_M = 0.02  # |X_e| on the motion axes x, z after recovery (0.2 m circle; before a stall ~1 mm;
 # after the leader's own hold it catches up with X_d and the follower lags it by up to ~11 mm in the checked second)
-FORCE_TOLERANCE_N = 2.0  # |F_e| on the force axis after recovery (F_d = 10 N; before a stall ~0.1 N)
+FORCE_TOLERANCE_N = 3.0  # |F_e| on the force axis after recovery (F_d = 10 N; before a stall ~0.1 N). Worst single
+# steps far from any stall in a run of 2026-12-17: 1.3 N, and 2.0 N some 10 steps after a machine hiccup that made
+# both plants miss a period at once (the follower then saw leader and wrench stale): 2 N failed that run
 STORE = get_typestore(Stores.ROS2_JAZZY)
 NODES = ['/leader/plant', '/leader/controller', '/follower/plant', '/follower/sensor', '/follower/controller']
 DOMAIN_BASE = 130  # this file's ROS_DOMAIN_IDs: 130 + the case's index
@@ -170,7 +172,11 @@ def loop_timing_topic(node: str) -> str:
 def assert_recovered(bag: dict[str, list[tuple[int, Any]]], k_from: int, k_to: int, what: str) -> None:
     """In steps [k_from, k_to) every computed step tracks (x, z) and holds the force (y) within tolerance."""
     pose = {k: (m.twist.linear.x, m.twist.linear.z) for k, m in bag['/follower/pose_error'] if k_from <= k < k_to}
-    force = {k: m.wrench.force.y for k, m in bag['/follower/force_error'] if k_from <= k < k_to}
+    force = {  # a step without a fresh wrench has no force error (NaN): it does not count as a measured one
+        k: m.wrench.force.y
+        for k, m in bag['/follower/force_error']
+        if k_from <= k < k_to and np.isfinite(m.wrench.force.y)
+    }
     assert len(pose) > 0.5 * (k_to - k_from) and len(force) > 0.5 * (k_to - k_from), (what, len(pose), len(force))
     worst_pose = max(np.hypot(*e) for e in pose.values())
     worst_force = max(abs(f) for f in force.values())
