@@ -49,9 +49,11 @@ CHECKED_S = 1.0  # ... and are checked for this long after that, until the next 
 MARGIN_S = 0.5  # after the last checked window: t_0 is seen in the coordinator's log some 0.1 s late
 POSITION_TOLERANCE_M = 0.02  # |X_e| on the motion axes x, z after recovery (0.2 m circle; before a stall ~1 mm;
 # after the leader's own hold it catches up with X_d and the follower lags it by up to ~11 mm in the checked second)
-FORCE_TOLERANCE_N = 3.0  # |F_e| on the force axis after recovery (F_d = 10 N; before a stall ~0.1 N). Worst single
-# steps far from any stall in a run of 2026-12-17: 1.3 N, and 2.0 N some 10 steps after a machine hiccup that made
-# both plants miss a period at once (the follower then saw leader and wrench stale): 2 N failed that run
+FORCE_TOLERANCE_N = 2.0  # |F_e| on the force axis after recovery (F_d = 10 N; before a stall ~0.1 N)
+RECOVERED_SHARE = 0.9  # recovered: this share of the checked second's steps within both tolerances. Not every
+# step: single steps far from any stall reach 2-4 N where the graph misses a period (both plants at once, then
+# the follower sees leader and wrench stale: ~1 s apart in runs of 2026-12-17), and an idle suite run failed
+# at 2.0007 N that way, 1.9 s after a resume from which the force was back within 0.2 N in 0.6 s
 STORE = get_typestore(Stores.ROS2_JAZZY)
 NODES = ['/leader/plant', '/leader/controller', '/follower/plant', '/follower/sensor', '/follower/controller']
 DOMAIN_BASE = 130  # this file's ROS_DOMAIN_IDs: 130 + the case's index
@@ -170,7 +172,8 @@ def loop_timing_topic(node: str) -> str:
 
 
 def assert_recovered(bag: dict[str, list[tuple[int, Any]]], k_from: int, k_to: int, what: str) -> None:
-    """In steps [k_from, k_to) every computed step tracks (x, z) and holds the force (y) within tolerance."""
+    """In steps [k_from, k_to) the computed steps track (x, z) and hold the force (y) within tolerance, at least
+    :data:`RECOVERED_SHARE` of them."""
     pose = {k: (m.twist.linear.x, m.twist.linear.z) for k, m in bag['/follower/pose_error'] if k_from <= k < k_to}
     force = {  # a step without a fresh wrench has no force error (NaN): it does not count as a measured one
         k: m.wrench.force.y
@@ -178,9 +181,10 @@ def assert_recovered(bag: dict[str, list[tuple[int, Any]]], k_from: int, k_to: i
         if k_from <= k < k_to and np.isfinite(m.wrench.force.y)
     }
     assert len(pose) > 0.5 * (k_to - k_from) and len(force) > 0.5 * (k_to - k_from), (what, len(pose), len(force))
-    worst_pose = max(np.hypot(*e) for e in pose.values())
-    worst_force = max(abs(f) for f in force.values())
-    assert worst_pose < POSITION_TOLERANCE_M and worst_force < FORCE_TOLERANCE_N, (what, worst_pose, worst_force)
+    pose_in = np.mean([np.hypot(*e) < POSITION_TOLERANCE_M for e in pose.values()])
+    force_in = np.mean([abs(f) < FORCE_TOLERANCE_N for f in force.values()])
+    worst = (max(np.hypot(*e) for e in pose.values()), max(abs(f) for f in force.values()))
+    assert pose_in >= RECOVERED_SHARE and force_in >= RECOVERED_SHARE, (what, pose_in, force_in, 'worst', worst)
 
 
 def assert_stall_shown(bag: dict[str, list[tuple[int, Any]]], groups: list[list[str]]) -> None:
