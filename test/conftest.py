@@ -34,7 +34,15 @@ def rng() -> np.random.Generator:
 
 @pytest.fixture
 def context():
-    """A fresh rclpy Context per test (rclpy's own test idiom), shut down afterwards."""
+    """A fresh rclpy Context per test (rclpy's own test idiom), shut down afterwards, and its DDS participant
+    with it: a garbage collection frees the test's nodes that nothing destroyed (an rmw context keeps its
+    participant while any node of it exists; executors and nodes hold each other in cycles, which only the
+    collector frees). Without it up to 8 participants were alive in pytest's process at once, and a suite run
+    hung (2026-12-17, in test_lifecycle's realtime test, under SCHED_FIFO): the flow-controller threads of two
+    leaked participants spinning, the test thread waiting on a discovery mutex while it created a subscription
+    (the busy loop of ros2/rmw_fastrtps#666). With it, no participant is left when the next test starts."""
+    import gc
+
     import rclpy  # here, so that the pure-math tests never load rclpy
 
     ctx = rclpy.Context()
@@ -43,6 +51,7 @@ def context():
         yield ctx
     finally:
         ctx.try_shutdown()
+        gc.collect()
 
 
 REALTIME_TEST_PRIORITY = 50
