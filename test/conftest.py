@@ -71,8 +71,8 @@ def _set_scheduler(policy: int, priority: int) -> bool:
 
 @pytest.fixture
 def realtime_priority():
-    """Run the test's in-process realtime graph under SCHED_FIFO (every thread of the process, as a realtime
-    deployment runs its nodes), back to normal scheduling afterwards. Without the privilege the test runs at
+    """Run the test's process under SCHED_FIFO (every thread: an in-process realtime graph, or the probe of a
+    process graph at its nodes' priority), back to normal scheduling afterwards. Without the privilege the test runs at
     normal priority. Why: five nodes on one executor at normal priority get a third of a core on a machine
     kept busy by other work (the loaded suite, issue 15), and a wall-clock loop then measures the machine,
     not the nodes (a loaded run: mean |F| 31 N and 187 mm behind the leader for F_d 15 N)."""
@@ -99,8 +99,9 @@ def _threads_off_normal_scheduling() -> list[int]:
 @pytest.fixture(autouse=True)
 def normal_scheduling_after_the_test(request):
     """After every test, every thread of pytest's process is back on SCHED_OTHER; a test that leaves one on
-    SCHED_FIFO (which would starve what runs next on a busy machine: a loaded suite run once sat 13 min in a
-    lockstep test with all 69 threads at FIFO 50, issue 15) errors, naming itself, and the threads are reset."""
+    SCHED_FIFO (which would starve every later test on a busy machine) errors, naming itself, and the threads
+    are reset. It cannot see inside a test that asks for FIFO: the suite hangs of issue 15 happened there (see
+    :func:`context`)."""
     yield
     if not hasattr(os, 'sched_getscheduler'):
         return
