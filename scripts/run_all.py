@@ -87,8 +87,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         type=int,
         default=0,
         metavar='N',
-        help='realtime mode: run every node but the recorder under SCHED_FIFO priority N (1-99), as '
-        "'chrt -f N' would; needs CAP_SYS_NICE, else the nodes warn and run normally (default 0: "
+        help='realtime mode: run every node under SCHED_FIFO priority N (1-99) and the recorder under N-10, '
+        "as 'chrt -f N' would; needs CAP_SYS_NICE, else the nodes warn and run normally (default 0: "
         'normal scheduling)',
     )
     p.add_argument(

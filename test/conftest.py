@@ -1,5 +1,6 @@
 """Shared fixtures. Every ROS-touching test keeps traffic on loopback with its own domain."""
 
+import contextlib
 import os
 
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
@@ -69,6 +70,19 @@ def _set_scheduler(policy: int, priority: int) -> bool:
     return True
 
 
+@contextlib.contextmanager
+def fifo_scheduling(priority: int = REALTIME_TEST_PRIORITY):
+    """Every thread of this process under SCHED_FIFO ``priority`` inside the block, back to normal scheduling
+    after it; yields whether the machine allowed it (without the privilege the block runs at normal priority).
+    Processes started inside the block inherit the policy: start them before it."""
+    raised = _set_scheduler(os.SCHED_FIFO, priority)
+    try:
+        yield raised
+    finally:
+        if raised:
+            _set_scheduler(os.SCHED_OTHER, 0)
+
+
 @pytest.fixture
 def realtime_priority():
     """Run the test's process under SCHED_FIFO (every thread: an in-process realtime graph, or the probe of a
@@ -76,12 +90,8 @@ def realtime_priority():
     normal priority. Why: five nodes on one executor at normal priority get a third of a core on a machine
     kept busy by other work (the loaded suite, issue 15), and a wall-clock loop then measures the machine,
     not the nodes (a loaded run: mean |F| 31 N and 187 mm behind the leader for F_d 15 N)."""
-    raised = _set_scheduler(os.SCHED_FIFO, REALTIME_TEST_PRIORITY)
-    try:
+    with fifo_scheduling() as raised:
         yield raised
-    finally:
-        if raised:
-            _set_scheduler(os.SCHED_OTHER, 0)
 
 
 def _threads_off_normal_scheduling() -> list[int]:

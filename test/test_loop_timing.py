@@ -77,10 +77,11 @@ def test_rt_priority_zero_keeps_normal_scheduling(monkeypatch):
     assert os.sched_getscheduler(0) == os.SCHED_OTHER
 
 
-def test_rt_priority_switches_every_thread_or_warns():
-    """In a child process (the test session keeps normal scheduling): with HYBRID_RT_PRIORITY=5 every
-    thread of the process runs SCHED_FIFO 5 afterwards - or, without the privilege, none does and
-    the node says so."""
+@pytest.mark.parametrize(('value', 'below', 'expected'), [('5', 0, 5), ('50', 10, 40), ('5', 10, 1)])
+def test_rt_priority_switches_every_thread_or_warns(value, below, expected):
+    """In a child process (the test session keeps normal scheduling): with HYBRID_RT_PRIORITY=value every
+    thread of the process runs SCHED_FIFO value - below (at least 1; the recorder's offset) afterwards - or,
+    without the privilege, none does and the node says so."""
     import subprocess
     import sys
 
@@ -89,17 +90,20 @@ def test_rt_priority_switches_every_thread_or_warns():
         'import rclpy.logging\n'
         'from hybrid_common.node_runner import tune_process\n'
         't = threading.Thread(target=time.sleep, args=(2,), daemon=True); t.start()\n'
-        "tune_process(rclpy.logging.get_logger('probe'))\n"
-        "print(sorted({os.sched_getscheduler(int(x)) for x in os.listdir('/proc/self/task')}))\n"
+        f"tune_process(rclpy.logging.get_logger('probe'), below={below})\n"
+        "tasks = [int(x) for x in os.listdir('/proc/self/task')]\n"
+        'print(sorted({os.sched_getscheduler(x) for x in tasks}),'
+        ' sorted({os.sched_getparam(x).sched_priority for x in tasks}))\n'
     )
-    env = {**os.environ, 'HYBRID_RT_PRIORITY': '5'}
+    env = {**os.environ, 'HYBRID_RT_PRIORITY': value}
     res = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True, env=env, timeout=60)
     assert res.returncode == 0, res.stderr
     policies = res.stdout.strip().splitlines()[-1]
-    if policies == str([os.SCHED_FIFO]):
-        assert 'SCHED_FIFO priority 5' in res.stderr
+    if policies.startswith(str([os.SCHED_FIFO])):
+        assert policies == f'{[os.SCHED_FIFO]} {[expected]}', policies
+        assert f'SCHED_FIFO priority {expected} ' in res.stderr
     else:
-        assert policies == str([os.SCHED_OTHER]) and 'cannot switch to SCHED_FIFO' in res.stderr, res.stderr
+        assert policies == f'{[os.SCHED_OTHER]} [0]' and 'cannot switch to SCHED_FIFO' in res.stderr, res.stderr
 
 
 def test_the_suite_guard_sees_a_thread_left_on_sched_fifo():

@@ -7,10 +7,11 @@ in the bag) must stay below the follower's ``max_contact_force``, tracking and f
 the counters on ``/diagnostics`` say what the graph did meanwhile (a plant's catch-up and own hold, the
 follower's fallbacks). Assertions are on outcomes, not on timing figures: the machine is shared.
 
-The nodes run under SCHED_FIFO priority 50 (``--rt-priority``; where the machine refuses it they warn and
-run normally), as a realtime deployment runs them: the test is about what the nodes do around a stop, and
-at normal priority on a 2-core machine kept busy by other work (the loaded suite runs, issue 15) the
-commands come so many periods late that the force loop is unstable before any stall happens.
+The nodes run under SCHED_FIFO priority 50 (``--rt-priority``; the recorder 40, the test's stops and resumes
+60; where the machine refuses it they warn and run normally), as a realtime deployment runs them: the test is
+about what the nodes do around a stop, and at normal priority on a 2-core machine kept busy by other work (the
+loaded suite runs, issue 15) the commands come so many periods late that the force loop is unstable before any
+stall happens.
 
 Scenario: config/scenarios/extra/stall_contact.yaml (circle_step_near, K_fp = 2 on the force axis): on a
 loaded machine realtime commands come periods late, and the thesis's K_fp = 10 is then unstable on any
@@ -33,7 +34,7 @@ import numpy as np
 from arm_sim.contact import Wall
 from arm_sim.model import ArmModel
 from arm_sim.world import load_world
-from conftest import ROOT
+from conftest import ROOT, fifo_scheduling
 from hybrid_common.loop_timing import PLANT_FIELDS
 from hybrid_follower.safety_params import SafetyParams
 from rosbags.rosbag2 import Reader
@@ -46,7 +47,7 @@ STOP_AT_S = 1.5  # after t_0: in contact since about 0.3 s (the follower starts 
 STALL_S = 2.0
 RECOVERY_S = 1.0  # tracking and force must be back this long after the resume ...
 CHECKED_S = 1.0  # ... and are checked for this long after that, until the next stall
-MARGIN_S = 0.5  # after the last checked window: t_0 is seen in the coordinator's log some 0.1 s late
+MARGIN_S = 0.8  # after the last checked window: t_0 is seen in the coordinator's log some 0.1 s late
 POSITION_TOLERANCE_M = 0.02  # |X_e| on the motion axes x, z after recovery (0.2 m circle; before a stall ~1 mm;
 # after the leader's own hold it catches up with X_d and the follower lags it by up to ~11 mm in the checked second)
 FORCE_TOLERANCE_N = 2.0  # |F_e| on the force axis after recovery (F_d = 10 N; before a stall ~0.1 N)
@@ -58,6 +59,9 @@ STORE = get_typestore(Stores.ROS2_JAZZY)
 NODES = ['/leader/plant', '/leader/controller', '/follower/plant', '/follower/sensor', '/follower/controller']
 DOMAIN_BASE = 130  # this file's ROS_DOMAIN_IDs: 130 + the case's index
 RT_PRIORITY = 50
+ORCHESTRATION_PRIORITY = RT_PRIORITY + 10  # the stops and resumes, above the nodes: on a loaded machine pytest at
+# normal priority woke 0.5 s late for a planned stop (a loaded suite run, 2026-12-17: the stall's window no longer
+# fitted the run)
 
 
 def node_errors(out: Path) -> str:
@@ -86,8 +90,14 @@ def start_run(out: Path, domain: int, seconds: float) -> subprocess.Popen:
 
 def stall_in_turn(proc: subprocess.Popen, out: Path, groups: list[list[str] | None]) -> list[tuple[float, list[str]]]:
     """Wait for t_0; then for each group of processes (None: every node process) in turn, SIGSTOP it for
-    STALL_S and SIGCONT it, the stalls STALL_S + RECOVERY_S + CHECKED_S apart from STOP_AT_S on. Returns
-    (monotonic time of the SIGCONT, the processes stopped) per stall."""
+    STALL_S and SIGCONT it, the stalls STALL_S + RECOVERY_S + CHECKED_S apart from STOP_AT_S on, under SCHED_FIFO
+    :data:`ORCHESTRATION_PRIORITY` (where allowed). Returns (monotonic time of the SIGCONT, the processes
+    stopped) per stall."""
+    with fifo_scheduling(ORCHESTRATION_PRIORITY):
+        return _stall_in_turn(proc, out, groups)
+
+
+def _stall_in_turn(proc: subprocess.Popen, out: Path, groups: list[list[str] | None]) -> list[tuple[float, list[str]]]:
     log = out / 'logs' / 'coordinator.log'
     deadline = time.monotonic() + 90
     while not (log.exists() and 'publishing t_0' in log.read_text()):

@@ -58,7 +58,7 @@ def run_graph(
 
     ``compose``: every node in one process on one executor (``record_graph``'s ``compose``).
 
-    ``rt_priority`` (realtime mode): SCHED_FIFO priority of every node but the recorder
+    ``rt_priority`` (realtime mode): SCHED_FIFO priority of every node, the recorder's 10 below
     (``HYBRID_RT_PRIORITY``, see :func:`hybrid_common.node_runner.tune_process`); 0 = normal scheduling.
     Raises :class:`~hybrid_bringup.graph_runner.GraphRunError` when the run failed. A run ended by
     SIGINT/SIGTERM (:class:`~hybrid_bringup.graph_runner.GraphRunInterrupted`) is first analysed as far

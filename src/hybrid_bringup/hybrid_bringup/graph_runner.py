@@ -261,7 +261,7 @@ def record_graph(
     lockstep); a failed or interrupted run is left at once, its error says how to add them. The analysis
     is :func:`hybrid_analysis.pipeline.run_graph`.
 
-    ``rt_priority`` (realtime mode): SCHED_FIFO priority of every node but the recorder
+    ``rt_priority`` (realtime mode): SCHED_FIFO priority of every node, the recorder's 10 below
     (``HYBRID_RT_PRIORITY``, see :func:`hybrid_common.node_runner.tune_process`); 0 = normal scheduling.
 
     ``compose``: every node in one process on one executor (:func:`composed_process`; with ``rt_priority``

@@ -29,6 +29,10 @@ summary and no ``metadata.yaml``: ``hybrid_bringup.bag_repair.salvage_bag`` (run
 runner) rebuilds the bag from the flushed chunks.
 
 A write error (full disk, folder removed) stops the recorder with status 2 and a one-line reason.
+
+Scheduling: with ``HYBRID_RT_PRIORITY`` = N (``run_all.py --rt-priority N``) the recorder runs under SCHED_FIFO
+N - 10 (:data:`hybrid_common.node_runner.RECORDER_PRIORITY_BELOW`): the loop's nodes preempt it, work at
+normal priority does not.
 """
 
 from __future__ import annotations
@@ -42,7 +46,7 @@ from typing import Any
 
 from hybrid_common.graph import CLOCK, CLOCK_MODES, PLANT_ENGINES, RECORDER, GraphOptions
 from hybrid_common.graph import graph_topics as specified_topics
-from hybrid_common.node_runner import init_rclpy, make_executor, release
+from hybrid_common.node_runner import RECORDER_PRIORITY_BELOW, init_rclpy, make_executor, release, tune_process
 from hybrid_common.start_barrier import join_start_barrier
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
@@ -218,6 +222,7 @@ def main(argv: list[str] | None = None) -> int:
     args, ros_args = build_parser().parse_known_args(argv)
     stop = init_rclpy(ros_args)
     node = create_recorder(args)
+    tune_process(node.get_logger(), below=RECORDER_PRIORITY_BELOW)
 
     executor = make_executor()
     executor.add_node(node)

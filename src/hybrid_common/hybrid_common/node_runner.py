@@ -29,15 +29,23 @@ def set_process_scheduler(policy: int, priority: int) -> None:
             pass  # the thread ended meanwhile
 
 
-def tune_process(logger: Any) -> None:
+RECORDER_PRIORITY_BELOW = 10
+"""With ``HYBRID_RT_PRIORITY`` = N the recorder process runs at SCHED_FIFO N - this (at least 1): above any work
+at normal priority, so that a busy machine does not starve it until the writers' histories overwrite what it
+has not taken yet (a loaded run's bag had 40 of the 100 force errors of a second; issue 15), and below the
+loop's nodes, which preempt it whenever they are runnable."""
+
+
+def tune_process(logger: Any, below: int = 0) -> None:
     """Once the node is built: freeze the heap for the garbage collector, optionally SCHED_FIFO.
 
     ``gc.freeze()`` moves every object that exists now (modules, the model, rclpy) out of the
     collector's generations: a full collection of such a process otherwise scans ~40k objects and
     stalls it for ~10 ms, which in realtime shows up as a missed period. With ``HYBRID_RT_PRIORITY``
     = 1..99 in the environment every thread of the process (the executor and the middleware's
-    threads) is switched to SCHED_FIFO at that priority, as ``chrt -f`` would do; without the
-    privilege it logs a warning and runs on at normal priority. Any other value refuses to start.
+    threads) is switched to SCHED_FIFO at that priority (``below`` it, at least 1: the recorder,
+    :data:`RECORDER_PRIORITY_BELOW`), as ``chrt -f`` would do; without the privilege it logs a
+    warning and runs on at normal priority. Any other value refuses to start.
     """
     gc.collect()
     gc.freeze()
@@ -50,6 +58,7 @@ def tune_process(logger: Any) -> None:
         priority = -1
     if not 1 <= priority <= 99:
         raise ParameterError(f'{RT_PRIORITY_ENV}: expected an integer 0..99 (0 = normal scheduling), got {value!r}')
+    priority = max(1, priority - below)
     try:
         set_process_scheduler(os.SCHED_FIFO, priority)
     except (PermissionError, AttributeError, OSError) as exc:
