@@ -30,7 +30,8 @@ from rosbags.rosbag2 import Reader
 from rosbags.typesys import Stores, get_typestore
 
 RUN_ALL = ROOT / 'scripts' / 'run_all.py'
-REALTIME_SCENARIO = 'circle_zero_force'  # realtime without contact: a loaded machine's stalls cannot make it diverge
+REALTIME_SCENARIO = str(ROOT / 'config' / 'scenarios' / 'extra' / 'circle_free_near.yaml')  # realtime, no contact,
+# no violent start (circle_zero_force's pi-rad start diverged here in a busy suite run: its header says why)
 PERIOD_NS = 10_000_000
 STORE = get_typestore(Stores.ROS2_JAZZY)
 PER_STEP_TOPICS = [

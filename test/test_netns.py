@@ -32,7 +32,8 @@ import pytest
 from rosbags.rosbag2 import Reader
 from rosbags.typesys import Stores, get_typestore
 
-SCENARIO = 'circle_zero_force'  # no contact: a loaded machine's stalls cannot make it diverge
+SCENARIO = 'extra/circle_free_near'  # no contact, no violent start (circle_zero_force's pi-rad start diverged here
+# in a busy suite run: config/scenarios/extra/circle_free_near.yaml says why)
 DURATION_S = 8.0  # realtime; the tracking metrics start at t = 5 s
 DOMAIN_ID = 171
 LEADER_SIDE = frozenset({'/recorder', '/leader/plant', '/leader/controller', '/coordinator'})
