@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Soak: a long realtime run with several followers, random stalls and a stream of malformed foreign messages.
 
-  python scripts/soak.py                       # 30 min, 4 followers, circle_step
+  python scripts/soak.py                       # 30 min, 4 followers, extra/stall_contact
   python scripts/soak.py --minutes 2 --out /tmp/soak
 
 The graph runs in realtime through :func:`hybrid_bringup.graph_runner.record_graph` (every node its own
@@ -304,7 +304,12 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument('--minutes', type=float, default=30.0, help='simulated = wall time of the run (default 30)')
     p.add_argument('--followers', type=int, default=4, help='followers driven by the leader (default 4)')
-    p.add_argument('--scenario', default='circle_step', help='scenario name or file (default circle_step)')
+    p.add_argument(
+        '--scenario',
+        default='extra/stall_contact',
+        help='scenario name or file (default extra/stall_contact: in contact, a force gain that tolerates late '
+        'commands, and no pi-rad start as the thesis scenarios have, which diverges when commands come late)',
+    )
     p.add_argument('--seed', type=int, default=1, help='seed of the stall plan and the foreign messages')
     p.add_argument('--stall-every', type=float, default=20.0, help='mean gap between stalls [s] (default 20)')
     p.add_argument('--max-stall', type=float, default=2.0, help='longest stall [s] (default 2)')
