@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 from hybrid_common.validation import MessageError
-from hybrid_follower.input_sync import InputSynchroniser
+from hybrid_follower.input_sync import Gap, InputSynchroniser, StallGaps
 from hybrid_follower.safety import SafetyParams
 
 T = 0.01
@@ -176,3 +176,41 @@ def test_realtime_watchdogs_measure_monotonic_time():
     step = t.next()
     assert step.k == 1 and step.leader is None and step.wrench is None
     assert math.isnan(Sync().sync.age('wrench', 5))
+
+
+# --- StallGaps: when a stall ends, to resynchronize ------------------------------------------------
+
+
+def _walk(gaps: StallGaps, steps: list[tuple[int, int | None]]) -> list[Gap]:
+    return [g for k, leader_k in steps if (g := gaps.observe(k, leader_k)) is not None]
+
+
+def test_no_gap_in_steady_steps_nor_within_the_bound():
+    """Every step, or a jump of exactly max_gap periods (own or leader), is no stall; stale leader data
+    (None) neither."""
+    steady = [(k, k) for k in range(50)]
+    assert _walk(StallGaps(10), steady) == []
+    assert _walk(StallGaps(10), [(0, 0), (10, 10), (20, None), (21, 20)]) == []
+
+
+def test_own_gap_and_the_leader_gap_one_step_later_are_one_stall():
+    """The node stalled from step 10 to 210: its first step after the stall is paired with a leader sample
+    from before it (queued), the next one with a fresh sample: two jumps, one resynchronization."""
+    gaps = StallGaps(10)
+    got = _walk(gaps, [*((k, k) for k in range(11)), (210, 11), (211, 209), (212, 210)])
+    assert got == [Gap('steps', 10, 210, 210)]
+
+
+def test_a_leader_gap_alone_and_a_later_stall_are_each_reported():
+    """The leader's plant stalled (its data 150 steps behind, then fresh): one stall; a second stall more
+    than max_gap steps later is reported again."""
+    gaps = StallGaps(10)
+    first = [*((k, k) for k in range(100)), *((k, 99) for k in range(100, 250)), (250, 249)]
+    second = [*((k, k) for k in range(251, 300)), (500, 499)]
+    assert _walk(gaps, first) == [Gap('leader steps', 99, 249, 250)]
+    assert _walk(gaps, second) == [Gap('steps', 299, 500, 500)]
+
+
+def test_stall_gaps_refuse_a_negative_bound():
+    with pytest.raises(ValueError, match='max_gap'):
+        StallGaps(-1)

@@ -188,7 +188,7 @@ from hybrid_follower.follower_services import FollowerServices
 from hybrid_follower.follower_setup import FollowerSetup, load_follower_setup
 from hybrid_follower.follower_topics import FollowerTopics
 from hybrid_follower.hybrid import HybridController, LeaderObserver
-from hybrid_follower.input_sync import InputSynchroniser, StepInputs
+from hybrid_follower.input_sync import InputSynchroniser, StallGaps, StepInputs
 from hybrid_follower.operator_inputs import SensorTare, TargetOverride
 from hybrid_follower.ros2_control_topics import Ros2ControlTopics
 from hybrid_follower.safety import FLAG, MODE_HYBRID, MODE_POSITION, SafeController, flag_names
@@ -214,7 +214,7 @@ class FollowerNode(CountsDrops, FlushesLoopTiming, ManagedNode):
         self._given_scenario = scenario
         self.scenario: FollowerSetup | None = None
         self.safe: SafeController | None = None
-        self._computed_k = self._leader_k = -1
+        self._gaps: StallGaps | None = None  # configured: when a stall ends, to resynchronize
         self._sync: InputSynchroniser | None = None
         self._topics: FollowerTopics | Ros2ControlTopics | None = None
         self._status: StatusPublisher | None = None
@@ -301,8 +301,7 @@ class FollowerNode(CountsDrops, FlushesLoopTiming, ManagedNode):
         self._drops = DropCounter(self.get_logger())
         self._sync = self._new_synchroniser()
         self.last_flags = 0
-        self._computed_k = -1  # the last step computed (a larger gap to the next one resynchronizes)
-        self._leader_k = -1  # the step of the leader data it used
+        self._gaps = StallGaps(self.safety.resync_after_periods)
 
     def _new_synchroniser(self) -> InputSynchroniser:
         return InputSynchroniser(
@@ -494,26 +493,16 @@ class FollowerNode(CountsDrops, FlushesLoopTiming, ManagedNode):
             self._compute(step, start_ns)
 
     def _resynchronize_after_a_gap(self, step: StepInputs) -> None:
-        """A jump of more than ``resync_after_periods`` in the steps computed (this node or its plant stalled)
-        or in the leader data paired with them (a follower state from before a stall paired with the newest
-        leader data) starts the safety layer's resynchronization."""
-        gaps = []
-        if self._computed_k >= 0:
-            gaps.append(('steps', self._computed_k, step.k))
-        if step.leader_k is not None and self._leader_k >= 0:
-            gaps.append(('leader steps', self._leader_k, step.leader_k))
-        self._computed_k = step.k
-        if step.leader_k is not None:
-            self._leader_k = step.leader_k
-        for what, before, now in gaps:
-            if now - before > self.safety.resync_after_periods:
-                assert self.safe is not None  # configured
-                self.safe.resynchronize()
-                self.get_logger().warning(
-                    f'{what} {before} -> {now} at step {step.k}: resynchronizing with the leader over '
-                    f'{self.safety.resync_time_s} s'
-                )
-                return
+        """A stall (:class:`~hybrid_follower.input_sync.StallGaps`: a jump in the steps computed or in the leader
+        data paired with them) starts the safety layer's resynchronization."""
+        assert self.safe is not None and self._gaps is not None  # configured
+        gap = self._gaps.observe(step.k, step.leader_k)
+        if gap is not None:
+            self.safe.resynchronize()
+            self.get_logger().warning(
+                f'{gap.what} {gap.before} -> {gap.now} at step {gap.k}: resynchronizing with the leader over '
+                f'{self.safety.resync_time_s} s'
+            )
 
     def _compute(self, step: StepInputs, start_ns: int) -> None:
         safe, topics, status, sync = self.safe, self._topics, self._status, self._sync

@@ -328,3 +328,52 @@ class InputSynchroniser:
                 if j != kl:
                     self._drop('unsynchronised', f'leader input for step {j} never synchronised (step {kl} computed)')
                 del buffer[j]
+
+
+@dataclass(frozen=True)
+class Gap:
+    """A jump in the steps a controller computes: ``what`` jumped (``steps``: its own; ``leader steps``: the
+    leader data paired with them) from ``before`` to ``now``, at step ``k``."""
+
+    what: str
+    before: int
+    now: int
+    k: int
+
+
+class StallGaps:
+    """When to resynchronize with the leader after a stall (realtime; lockstep never jumps).
+
+    A jump of more than ``max_gap`` periods in the steps computed (this node or its plant stalled) or in the
+    leader data paired with them (a follower state from before a stall paired with the newest leader data)
+    is a stall. Once per stall: the node's own gap and the leader's often show one step apart (its first fresh
+    leader sample comes after the first step it computes on resuming), so a jump within ``max_gap`` steps of
+    the last one reported belongs to the same stall and is not reported again.
+    """
+
+    def __init__(self, max_gap: int) -> None:
+        if max_gap < 0:
+            raise ValueError(f'max_gap: expected an integer >= 0, got {max_gap}')
+        self.max_gap = max_gap
+        self._computed_k = -1  # the last step computed
+        self._leader_k = -1  # the step of the leader data it used
+        self._reported_k = -1  # the step the last reported gap was seen at
+
+    def observe(self, k: int, leader_k: int | None) -> Gap | None:
+        """Step ``k`` is computed with the leader data of step ``leader_k`` (None: stale); the gap it ends
+        if that starts a resynchronization, else None."""
+        gaps = []
+        if self._computed_k >= 0:
+            gaps.append(('steps', self._computed_k, k))
+        if leader_k is not None and self._leader_k >= 0:
+            gaps.append(('leader steps', self._leader_k, leader_k))
+        self._computed_k = k
+        if leader_k is not None:
+            self._leader_k = leader_k
+        for what, before, now in gaps:
+            if now - before > self.max_gap:
+                if self._reported_k >= 0 and k - self._reported_k <= self.max_gap:
+                    return None  # the same stall, seen from its other side
+                self._reported_k = k
+                return Gap(what, before, now, k)
+        return None
