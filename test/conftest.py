@@ -18,6 +18,15 @@ ROOT = Path(__file__).resolve().parents[1]
 ROBOT_YAML = ROOT / 'config' / 'robot.yaml'
 
 
+@pytest.fixture(scope='session', autouse=True)
+def gain_schedule_cache(tmp_path_factory):
+    """The suite's disk cache of hybrid_robust's gain tables (``HYBRID_CACHE_DIR``, inherited by every process a
+    test starts) in a folder of its own, not the user's ``~/.cache``; a caller's setting is kept."""
+    if 'HYBRID_CACHE_DIR' not in os.environ:
+        os.environ['HYBRID_CACHE_DIR'] = str(tmp_path_factory.mktemp('gain_schedule_cache'))
+    return Path(os.environ['HYBRID_CACHE_DIR'])
+
+
 @pytest.fixture(scope='session')
 def robot_config() -> RobotConfig:
     return RobotConfig.from_file(ROBOT_YAML)

@@ -6,9 +6,10 @@ import numpy as np
 import pytest
 from hybrid_analysis.stability import ContactSpec, force_axis_discrete_matrix, simulate_force_axis, spectral_radius
 from hybrid_analysis.stability import model as stability_model
-from hybrid_follower.gain_schedule import ScheduleSpec, build_schedule, loop_matrices
+from hybrid_follower.gain_schedule import ScheduleSpec, build_schedule, compute_schedule, loop_matrices
 
 from hybrid_common import force_axis
+from hybrid_follower import gain_schedule
 
 W0 = 0.176329  # the schedule's w0 (config/controllers.yaml hybrid_robust.schedule_mobility)
 
@@ -88,3 +89,62 @@ def test_predicted_radius_matches_measured_decay_on_both_sides(schedule, k):
             assert measured < 1.0 and abs(measured - rho) < 0.08, (gains, rho, measured)
         elif rho > 1.03:
             assert measured > 1.0, (gains, rho, measured)
+
+
+# --- the disk cache ---------------------------------------------------------------------------------
+
+SMALL = ScheduleSpec(mobility=W0, k_min=1e3, k_max=1e4, points_per_decade=1, stiffness_spread=3.2, max_delay=0)
+"""Two entries: quick to compute."""
+
+
+@pytest.fixture
+def cache_dir(tmp_path, monkeypatch):
+    monkeypatch.setenv(gain_schedule.CACHE_DIR_ENV, str(tmp_path / 'cache'))
+    build_schedule.cache_clear()
+    yield tmp_path / 'cache'
+    build_schedule.cache_clear()
+
+
+def _tables_equal(a, b) -> bool:
+    return all(np.array_equal(getattr(a, n), getattr(b, n)) for n in gain_schedule.TABLE_ARRAYS)
+
+
+def test_a_cached_table_is_the_computed_one_and_is_read_not_recomputed(cache_dir, monkeypatch):
+    built = build_schedule(SMALL)
+    files = list(cache_dir.glob('*.npz'))
+    assert [f.name for f in files] == [f'{gain_schedule.schedule_key(SMALL)}.npz']
+    assert _tables_equal(built, compute_schedule(SMALL))  # bit for bit
+    build_schedule.cache_clear()  # a new process: nothing in memory
+
+    def no_compute(*_args):
+        raise AssertionError('recomputed although cached')
+
+    monkeypatch.setattr(gain_schedule, 'compute_schedule', no_compute)
+    loaded = build_schedule(SMALL)
+    assert _tables_equal(loaded, built) and loaded.spec == SMALL and not loaded.kfp.flags.writeable
+
+
+def test_a_damaged_or_foreign_cache_file_is_rebuilt(cache_dir):
+    path = cache_dir / f'{gain_schedule.schedule_key(SMALL)}.npz'
+    reference = compute_schedule(SMALL)
+    cache_dir.mkdir(parents=True)
+    for damage in (b'not an npz', None):
+        if damage is None:  # a valid file of another table (one entry more) under this key
+            other = compute_schedule(ScheduleSpec(**{**SMALL.__dict__, 'k_max': 1e5}))
+            np.savez(path, **{n: getattr(other, n) for n in gain_schedule.TABLE_ARRAYS})
+        else:
+            path.write_bytes(damage)
+        build_schedule.cache_clear()
+        assert _tables_equal(build_schedule(SMALL), reference)
+        assert _tables_equal(gain_schedule._load_table(path, SMALL, reference.stiffness), reference)  # replaced
+
+
+def test_the_key_follows_the_spec_and_an_empty_folder_setting_disables_the_disk_cache(tmp_path, monkeypatch):
+    assert gain_schedule.schedule_key(SMALL) != gain_schedule.schedule_key(
+        ScheduleSpec(**{**SMALL.__dict__, 'damping': 40.0})
+    )
+    monkeypatch.setenv(gain_schedule.CACHE_DIR_ENV, '')
+    assert gain_schedule.schedule_cache_dir() is None
+    monkeypatch.delenv(gain_schedule.CACHE_DIR_ENV)
+    monkeypatch.setenv('XDG_CACHE_HOME', str(tmp_path))
+    assert gain_schedule.schedule_cache_dir() == tmp_path / 'hybrid_force_sync' / 'gain_schedule'

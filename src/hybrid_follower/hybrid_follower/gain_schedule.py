@@ -16,14 +16,25 @@ The law looks an entry up by nearest log-stiffness (it serves k within 10^(±1 /
 k_i; ``stiffness_spread`` must cover that, the rest of it is the estimate's error) and by delay (delays
 beyond the table use its last row). The stated margin (``GainSchedule.radius``) is the worst radius of the
 chosen gains over the box sampled densely (:data:`VERIFY_POINTS`), not only at its corners. The table is
-built at construction (≈ 2-4 s, cached per parameter set).
+built at construction (5 s idle on this 2-core machine, 11 s loaded), cached per parameter set in the process
+and on disk (:func:`schedule_cache_dir`): a follower node, a sweep worker or a test process then loads it in
+milliseconds. A cached table is the computed one bit for bit; its key covers the spec, this module's and
+:mod:`hybrid_common.force_axis`'s source and numpy's version, so a change to the rule never reads an old one.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import functools
+import hashlib
+import inspect
+import json
 import math
+import os
+import sys
+import tempfile
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 from hybrid_common.force_axis import check_delay, check_positive, plant_discretisation
@@ -176,17 +187,99 @@ def _without_integrator(spec: ScheduleSpec, k: float, delay: int, kfp: np.ndarra
     return worst
 
 
-@functools.lru_cache(maxsize=8)
-def build_schedule(spec: ScheduleSpec) -> GainSchedule:
-    """The table of :class:`GainSchedule` for ``spec`` by the module's rule (cached per ``spec``)."""
+CACHE_DIR_ENV = 'HYBRID_CACHE_DIR'
+"""Where built tables are kept on disk (a folder; empty: no disk cache). Default: ``$XDG_CACHE_HOME`` or
+``~/.cache``, then ``hybrid_force_sync/gain_schedule``."""
+
+TABLE_ARRAYS = ('stiffness', 'kfp', 'kfd', 'kfi', 'radius')
+"""The arrays of a :class:`GainSchedule`, as one cached ``.npz`` file holds them."""
+
+
+def schedule_cache_dir() -> Path | None:
+    """The disk cache's folder (:data:`CACHE_DIR_ENV`), None when disabled."""
+    value = os.environ.get(CACHE_DIR_ENV)
+    if value is not None:
+        return Path(value) if value.strip() else None
+    base = os.environ.get('XDG_CACHE_HOME') or str(Path.home() / '.cache')
+    return Path(base) / 'hybrid_force_sync' / 'gain_schedule'
+
+
+def schedule_key(spec: ScheduleSpec) -> str:
+    """SHA-256 of what a table depends on: the spec, the rule's source (this module, the force axis) and numpy."""
+    from hybrid_common import force_axis
+
+    h = hashlib.sha256(json.dumps(dataclasses.asdict(spec), sort_keys=True).encode())
+    for module in (sys.modules[__name__], force_axis):
+        h.update(inspect.getsource(module).encode())
+    h.update(np.__version__.encode())
+    return h.hexdigest()
+
+
+def _grid(spec: ScheduleSpec) -> np.ndarray:
     decades = math.log10(spec.k_max / spec.k_min)
     count = int(round(decades * spec.points_per_decade)) + 1
-    grid = spec.k_min * 10.0 ** (np.arange(count) / spec.points_per_decade)
-    shape = (spec.max_delay + 1, count)
+    return spec.k_min * 10.0 ** (np.arange(count) / spec.points_per_decade)
+
+
+def _load_table(path: Path, spec: ScheduleSpec, grid: np.ndarray) -> GainSchedule | None:
+    """The cached table at ``path``, or None if it is missing or not a table for ``spec`` (any defect)."""
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            arrays = {name: np.array(data[name], dtype=float) for name in TABLE_ARRAYS}
+    except (OSError, ValueError, KeyError, EOFError):
+        return None
+    shape = (spec.max_delay + 1, grid.size)
+    if not np.array_equal(arrays['stiffness'], grid):
+        return None
+    if any(arrays[n].shape != shape or not np.all(np.isfinite(arrays[n])) for n in TABLE_ARRAYS[1:]):
+        return None
+    return _frozen(spec, arrays)
+
+
+def _store_table(path: Path, table: GainSchedule) -> None:
+    """Write ``table`` to ``path`` atomically (a temporary file, then rename); a folder that cannot be written
+    leaves the table uncached (it is only a cache)."""
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.stem, suffix='.tmp')
+        try:
+            with os.fdopen(fd, 'wb') as out:
+                np.savez(out, **{name: getattr(table, name) for name in TABLE_ARRAYS})
+            os.replace(tmp, path)
+        finally:
+            if os.path.exists(tmp):
+                os.unlink(tmp)
+    except OSError:
+        pass
+
+
+def _frozen(spec: ScheduleSpec, arrays: dict[str, np.ndarray]) -> GainSchedule:
+    for arr in arrays.values():
+        arr.setflags(write=False)
+    return GainSchedule(spec, arrays['stiffness'], arrays['kfp'], arrays['kfd'], arrays['kfi'], arrays['radius'])
+
+
+@functools.lru_cache(maxsize=8)
+def build_schedule(spec: ScheduleSpec) -> GainSchedule:
+    """The table of :class:`GainSchedule` for ``spec`` by the module's rule (cached per ``spec`` in the process
+    and on disk, see the module docstring)."""
+    grid = _grid(spec)
+    folder = schedule_cache_dir()
+    path = None if folder is None else folder / f'{schedule_key(spec)}.npz'
+    if path is not None and (cached := _load_table(path, spec, grid)) is not None:
+        return cached
+    table = compute_schedule(spec, grid)
+    if path is not None:
+        _store_table(path, table)
+    return table
+
+
+def compute_schedule(spec: ScheduleSpec, grid: np.ndarray | None = None) -> GainSchedule:
+    """The table for ``spec`` by the module's rule, computed (no cache)."""
+    grid = _grid(spec) if grid is None else grid
+    shape = (spec.max_delay + 1, grid.size)
     kfp, kfd, kfi, radius = (np.empty(shape) for _ in range(4))
     for d in range(spec.max_delay + 1):
         for c, k in enumerate(grid):
             kfp[d, c], kfd[d, c], kfi[d, c], radius[d, c] = _design(spec, float(k), d)
-    for arr in (kfp, kfd, kfi, radius):
-        arr.setflags(write=False)
-    return GainSchedule(spec, grid, kfp, kfd, kfi, radius)
+    return _frozen(spec, {'stiffness': grid, 'kfp': kfp, 'kfd': kfd, 'kfi': kfi, 'radius': radius})
