@@ -34,9 +34,12 @@ def test_report_written_with_summary_and_figures(tmp_path):
     assert '| circle_step | 5.6 | PASS' in text and '| circle_zero_force |' in text
     assert (tmp_path / 'report' / 'img' / 'system.png').stat().st_size > 10_000
     assert (tmp_path / 'report' / 'img' / 'circle_step_errors_force.png').exists()
+    assert (tmp_path / 'report' / 'img' / 'system.gif').read_bytes()[:6] in (b'GIF87a', b'GIF89a')
+    assert '[Animation](img/system.gif)' in text
     # a failing metric is reported as FAIL, not hidden
     metrics_file = runs / 'circle_zero_force' / 'metrics.json'
     m = json.loads(metrics_file.read_text())
     m['first_contact_time_s'] = 1.0
     metrics_file.write_text(json.dumps(m))
-    assert '| circle_zero_force | 5.9, 5.10 | FAIL' in write_report(runs, tmp_path / 'report2').read_text()
+    again = write_report(runs, tmp_path / 'report2', animation=False).read_text()  # the marks only: no GIF
+    assert '| circle_zero_force | 5.9, 5.10 | FAIL' in again and 'Animation' not in again

@@ -296,24 +296,23 @@ def _scenario_section(name: str, run: Path, img: Path) -> tuple[Row, str]:
     return (name, scenario.thesis_figure, metrics, passed, checks), '\n'.join(lines)
 
 
-def _system_figure(run: Path, img: Path) -> list[str]:
-    """The Figure 5.1-style drawing of ``run`` (circle_step) and its caption; nothing if it was not run."""
+def _system_figure(run: Path, img: Path, animation: bool = True) -> list[str]:
+    """The Figure 5.1-style drawing of ``run`` (circle_step) and its caption (``animation``: and the GIF);
+    nothing if it was not run."""
     if not run.exists():
         return []
     draw_system(
         load_scenario(run / 'scenario.yaml'),
         read_timeseries_csv(run / 'timeseries.csv'),
         img / 'system.png',
-        gif=img / 'system.gif',
+        gif=img / 'system.gif' if animation else None,
     )
-    return [
-        '![the system: follower arm, wall, leader path, force](img/system.png)',
-        '',
+    caption = (
         '*The follower arm of `circle_step` drawn from its kinematics at four instants (darker = later), '
-        "the wall y = 0.8 m, the leader's path and the force on the wall (red). "
-        '[Animation](img/system.gif).*',
-        '',
-    ]
+        "the wall y = 0.8 m, the leader's path and the force on the wall (red)."
+    )
+    caption += ' [Animation](img/system.gif).*' if animation else '*'
+    return ['![the system: follower arm, wall, leader path, force](img/system.png)', '', caption, '']
 
 
 def _summary_table(rows: list[Row], modes: set[str]) -> list[str]:
@@ -344,8 +343,9 @@ def _summary_table(rows: list[Row], modes: set[str]) -> list[str]:
     ]
 
 
-def write_report(runs_dir: Path, out_dir: Path = REPORT_DIR) -> Path:
-    """Build ``out_dir/index.md`` (+ images) from a ``run_all.py --all`` folder."""
+def write_report(runs_dir: Path, out_dir: Path = REPORT_DIR, animation: bool = True) -> Path:
+    """Build ``out_dir/index.md`` (+ images) from a ``run_all.py --all`` folder; ``animation``: with
+    ``img/system.gif`` (80 frames of the 3-D drawing: most of the report's time)."""
     img = out_dir / 'img'
     img.mkdir(parents=True, exist_ok=True)
     names = [n for n in OBSERVATIONS if (runs_dir / n / 'metrics.json').exists()]
@@ -355,7 +355,7 @@ def write_report(runs_dir: Path, out_dir: Path = REPORT_DIR) -> Path:
         rows.append(row)
         sections.append(section)
     header = ['# Chapter 5 of the thesis, reproduced through the ROS 2 node graph', '']
-    header += _system_figure(runs_dir / 'circle_step', img)
+    header += _system_figure(runs_dir / 'circle_step', img, animation)
     modes = {row[2]['mode'] for row in rows}
     header += _summary_table(rows, modes)
     index = out_dir / 'index.md'
