@@ -32,6 +32,10 @@ from rosbags.typesys import Stores, get_typestore
 RUN_ALL = ROOT / 'scripts' / 'run_all.py'
 REALTIME_SCENARIO = str(ROOT / 'config' / 'scenarios' / 'extra' / 'circle_free_near.yaml')  # realtime, no contact,
 # no violent start (circle_zero_force's pi-rad start diverged here in a busy suite run: its header says why)
+REALTIME_PRIORITY = 50  # the realtime graph's nodes under SCHED_FIFO (run_all.py --rt-priority; without the
+# privilege they warn and run normally): this test is about what echo sees, and at normal priority on a machine
+# kept busy by other work even circle_free_near diverged (a loaded suite run, 2026-12-17: commands periods late,
+# the follower plant non-finite at step 80; stall-proof realtime is test_stalls.py's subject)
 PERIOD_NS = 10_000_000
 STORE = get_typestore(Stores.ROS2_JAZZY)
 PER_STEP_TOPICS = [
@@ -48,6 +52,8 @@ def start_run(out: Path, mode: str, duration: float, domain_id: int) -> subproce
     scenario = REALTIME_SCENARIO if mode == 'realtime' else 'circle_step'
     argv = [sys.executable, str(RUN_ALL), '--scenario', scenario, '--mode', mode, '--duration', str(duration)]
     argv += ['--out', str(out), '--no-plots', '--domain-id', str(domain_id)]
+    if mode == 'realtime':
+        argv += ['--rt-priority', str(REALTIME_PRIORITY)]
     return subprocess.Popen(argv, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
 
