@@ -50,16 +50,22 @@ class RunResult:
 
 
 def junit_result(path: Path, run: int) -> RunResult:
-    """Counts and failing test ids (``file::name``) from a pytest JUnit XML report."""
+    """Counts and failing test ids (``file::name``) from a pytest JUnit XML report, one outcome per test: its
+    last entry's. A test that pytest-rerunfailures ran again appears more than once (16.x writes one entry per
+    attempt, the first without its failure; other versions a ``<rerun>`` child): it counts as rerun."""
     result = RunResult(run)
     if not path.exists():
         result.errors = 1
         result.failing = ['(no JUnit report: pytest did not finish)']
         return result
+    outcomes: dict[str, set[str]] = {}
+    attempts: dict[str, int] = {}
     for case in ET.parse(path).getroot().iter('testcase'):
-        outcome = {child.tag for child in case}
         test_id = f'{case.get("classname", "").replace(".", "/")}.py::{case.get("name")}'
-        if 'rerun' in outcome and not outcome & {'failure', 'error'}:
+        outcomes[test_id] = {child.tag for child in case}
+        attempts[test_id] = attempts.get(test_id, 0) + 1
+    for test_id, outcome in outcomes.items():
+        if ('rerun' in outcome or attempts[test_id] > 1) and not outcome & {'failure', 'error'}:
             result.rerun.append(test_id)
         if 'failure' in outcome:
             result.failed += 1
@@ -139,7 +145,12 @@ def main(argv: list[str] | None = None) -> int:
             stop_load(load)
     bad = [r for r in results if not r.ok]
     total = sum(r.seconds for r in results)
-    print(f'loaded_suite: {len(results) - len(bad)} of {len(results)} runs without failure ({total:.0f} s in all)')
+    reruns = sum(len(r.rerun) for r in results)
+    print(
+        f'loaded_suite: {len(results) - len(bad)} of {len(results)} runs without failure, '
+        f'{sum(not r.rerun for r in results if r.ok)} of them without a rerun ({reruns} reruns in all; '
+        f'{total:.0f} s in all)'
+    )
     summary = {'pytest_args': pytest_args, 'load': what, 'runs': [asdict(r) | {'ok': r.ok} for r in results]}
     (out / 'summary.json').write_text(json.dumps(summary, indent=1) + '\n')
     return 1 if bad else 0

@@ -126,21 +126,54 @@ def test_faults_name_the_reason_the_validation_gives():
     assert math.isclose(foreign.MARK, 1.2345e-300)
 
 
+LOADED_SUITE_SAMPLE = """
+import pathlib, pytest
+MARK = pathlib.Path(__file__).with_name('failed_once')
+
+@pytest.fixture
+def broken():
+    raise RuntimeError('fixture')
+
+def test_ok():
+    pass
+
+def test_bad():
+    assert False
+
+def test_err(broken):
+    pass
+
+def test_skip():
+    pytest.skip('z')
+
+@pytest.mark.flaky(reruns=1)
+def test_flaky():
+    if not MARK.exists():
+        MARK.write_text('x')
+        assert False, 'first attempt'
+"""
+
+
 def test_loaded_suite_reads_failures_reruns_and_skips_from_junit(tmp_path: Path):
+    """From the JUnit report of a real pytest run (this install's pytest-rerunfailures writes a rerun test once
+    per attempt), and from a report with a ``<rerun>`` child (other versions)."""
+    import subprocess
+    import sys
+
     suite = load('loaded_suite')
+    (tmp_path / 'test_sample.py').write_text(LOADED_SUITE_SAMPLE)
     xml = tmp_path / 'r.xml'
+    argv = [sys.executable, '-m', 'pytest', '-q', '-p', 'no:cacheprovider', '-p', 'no:randomly', f'--junitxml={xml}']
+    subprocess.run([*argv, 'test_sample.py'], cwd=tmp_path, capture_output=True, timeout=120)
+    r = suite.junit_result(xml, 1)
+    assert (r.passed, r.failed, r.errors, r.skipped) == (2, 1, 1, 1)
+    assert r.failing == ['test_sample.py::test_bad', 'test_sample.py::test_err']
+    assert r.rerun == ['test_sample.py::test_flaky'] and not r.ok
     xml.write_text(
-        '<testsuites><testsuite>'
-        '<testcase classname="test.test_a" name="test_ok"/>'
-        '<testcase classname="test.test_a" name="test_bad"><failure message="x"/></testcase>'
-        '<testcase classname="test.test_b" name="test_err"><error message="y"/></testcase>'
-        '<testcase classname="test.test_b" name="test_skip"><skipped message="z"/></testcase>'
-        '<testcase classname="test.test_c" name="test_flaky"><rerun message="w"/></testcase>'
+        '<testsuites><testsuite><testcase classname="test.test_c" name="test_flaky"><rerun message="w"/></testcase>'
         '</testsuite></testsuites>'
     )
     r = suite.junit_result(xml, 1)
-    assert (r.passed, r.failed, r.errors, r.skipped) == (2, 1, 1, 1)
-    assert r.failing == ['test/test_a.py::test_bad', 'test/test_b.py::test_err']
-    assert r.rerun == ['test/test_c.py::test_flaky'] and not r.ok
+    assert (r.passed, r.rerun, r.ok) == (1, ['test/test_c.py::test_flaky'], True)
     missing = suite.junit_result(tmp_path / 'none.xml', 2)
     assert missing.errors == 1 and not missing.ok
