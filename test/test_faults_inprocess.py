@@ -351,8 +351,12 @@ def test_realtime_leader_stale_and_own_state_stale(context, reference):
         for k in range(30, 35):  # leader back after more than resync_after_periods: the law again, on the
             tick(k)  # reference blended back to the leader (resync_time_s), every input fresh
         assert d.spin(lambda: 34 in d.commands, 2.0)
-        s = d.status_for(34)
-        assert status_value(s, 'mode') == MODE_SAFE and int(status_value(s, 'flags')) == FLAG['resync']
+        s, k = d.status_for(34), 34
+        while int(status_value(s, 'flags')) & FLAG['leader_stale'] and k < 50:  # a loaded run (2026-12-17): the
+            k += 1  # leader's first samples were taken after step 34's state; the blend lasts 50 steps
+            tick(k)
+            s = d.status_for(k)
+        assert status_value(s, 'mode') == MODE_SAFE and int(status_value(s, 'flags')) == FLAG['resync'], k
         # own state stale: no state, no command; the watchdog reports mode 3 + state_stale
         count = d.command_count
         assert d.spin(lambda: int(status_value(d.status[-1], 'flags')) & FLAG['state_stale'], 2.0)
@@ -626,14 +630,16 @@ def test_realtime_plant_integrates_skipped_periods_and_publishes_its_loop_timing
         assert d.spin(lambda: clock_pub.get_subscription_count() > 0, 10)
         clock_pub.publish(Clock(clock=stamp_from_ns(0)))
         assert d.spin(lambda: plant.k >= 5, 3.0)
-        k_before = plant.k
-        # as if this tick came four periods after the last one (three ticks missed)
-        plant._start_ns = time.monotonic_ns() - (k_before + 4) * plant._period_ns - plant._period_ns // 10
+        k_before, skipped_before = plant.k, plant.skipped_periods  # a loaded machine may have skipped some already
+        # as if this tick came four periods after the last one (three ticks missed); half a period of slack for
+        # the time until _on_tick reads the clock (a loaded run, 2026-12-17: with a tenth, 4 skipped, not 3)
+        plant._start_ns = time.monotonic_ns() - (k_before + 4) * plant._period_ns - plant._period_ns // 2
         plant._on_tick()
-        assert plant.skipped_periods == 3 and plant.k == k_before + 4
+        jump = plant.k - k_before
+        assert jump >= 4 and plant.skipped_periods - skipped_before == jump - 1, (jump, plant.skipped_periods)
         assert d.spin(lambda: bool(rows), 3.0)  # published about once a second
         data = np.concatenate(rows)
         assert data[0, 0] == 0 and np.all(np.diff(data[:, 0]) >= 1)  # steps in order (the jump: 4)
-        assert np.max(np.diff(data[:, 0])) == 4
+        assert np.max(np.diff(data[:, 0])) >= jump
     finally:
         d.close()
