@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 from hybrid_analysis.stability import ContactSpec, force_axis_discrete_matrix, simulate_force_axis, spectral_radius
@@ -130,7 +132,7 @@ def test_a_damaged_or_foreign_cache_file_is_rebuilt(cache_dir):
     cache_dir.mkdir(parents=True)
     for damage in (b'not an npz', None):
         if damage is None:  # a valid file of another table (one entry more) under this key
-            other = compute_schedule(ScheduleSpec(**{**SMALL.__dict__, 'k_max': 1e5}))
+            other = compute_schedule(dataclasses.replace(SMALL, k_max=1e5))
             np.savez(path, **{n: getattr(other, n) for n in gain_schedule.TABLE_ARRAYS})
         else:
             path.write_bytes(damage)
@@ -140,9 +142,7 @@ def test_a_damaged_or_foreign_cache_file_is_rebuilt(cache_dir):
 
 
 def test_the_key_follows_the_spec_and_an_empty_folder_setting_disables_the_disk_cache(tmp_path, monkeypatch):
-    assert gain_schedule.schedule_key(SMALL) != gain_schedule.schedule_key(
-        ScheduleSpec(**{**SMALL.__dict__, 'damping': 40.0})
-    )
+    assert gain_schedule.schedule_key(SMALL) != gain_schedule.schedule_key(dataclasses.replace(SMALL, damping=40.0))
     monkeypatch.setenv(gain_schedule.CACHE_DIR_ENV, '')
     assert gain_schedule.schedule_cache_dir() is None
     monkeypatch.delenv(gain_schedule.CACHE_DIR_ENV)
